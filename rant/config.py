@@ -1,0 +1,406 @@
+"""Run configuration: frozen dataclasses loaded from TOML, strictly checked.
+
+Defaults live in exactly one place, ``rant/default.toml`` (each key with its unit and
+reason). A user file and ``section.key=value`` overrides are laid over it; an unknown or
+ill-typed key raises :class:`ConfigError` naming the key and the file it came from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import tomllib
+import types
+import typing
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin
+
+import tomli_w
+
+DEFAULT_SOURCE = "rant/default.toml"
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is wrong; the message says what and where."""
+
+
+# --------------------------------------------------------------------------- sections
+
+
+@dataclass(frozen=True)
+class RunSection:
+    seed: int
+    robots: int
+    duration_s: float
+    weather: Literal["clear", "fog", "rain"]
+    localisation: Literal["pf", "none", "odometry", "gps", "truth"]
+    coordination: bool
+    run_id: str
+    out: str
+
+
+@dataclass(frozen=True)
+class ClockSection:
+    mode: Literal["lockstep", "realtime"]
+    period_s: float
+    realtime_factor: float
+    startup_timeout_s: float
+    message_timeout_s: float
+    hello_period_s: float
+
+
+@dataclass(frozen=True)
+class TransportSection:
+    mode: Literal["peer", "client"]
+    listen: str
+    connect: str
+    zenoh_config: str
+    lease_ms: int
+
+
+@dataclass(frozen=True)
+class Weather:
+    speed_factor: float
+    slip_sigma: float
+    motion_noise_factor: float
+    sample_period_s: float
+    gradient_gain: float
+    radio_loss: float
+
+
+@dataclass(frozen=True)
+class WeatherTable:
+    clear: Weather
+    fog: Weather
+    rain: Weather
+
+    def get(self, name: str) -> Weather:
+        """The parameters of weather ``name`` (clear, fog or rain)."""
+        return typing.cast(Weather, getattr(self, name))
+
+
+@dataclass(frozen=True)
+class ArenaSection:
+    half_size_m: float
+    wall_thickness_m: float
+    rocks: int
+    trees: int
+    rock_radius_m: tuple[float, float]
+    tree_radius_m: tuple[float, float]
+    obstacle_clearance_m: float
+    spawn_center_m: tuple[float, float]
+    spawn_radius_m: float
+    spawn_spacing_m: float
+    spawn_jitter_m: float
+    spawn_heading_rad: float
+    spawn_heading_jitter_rad: float
+    terrain_cells: int
+    terrain_roughness: float
+
+
+@dataclass(frozen=True)
+class RobotSection:
+    length_m: float
+    width_m: float
+    wheel_radius_m: float
+    track_m: float
+    mass_kg: float
+    max_speed_mps: float
+    max_wheel_accel_radps2: float
+
+
+@dataclass(frozen=True)
+class SensorSection:
+    gps_sigma_m: float
+    gps_period_s: float
+    gps_dropout: float
+    compass_sigma_rad: float
+    encoder_slip_sigma: float
+    ir_range_m: float
+    ir_corner_range_m: float
+    ir_max_value: float
+    ir_noise_sigma: float
+
+
+@dataclass(frozen=True)
+class WorldSection:
+    physics_substeps: int
+    truth_period_ticks: int
+    arena: ArenaSection
+    robot: RobotSection
+    sensors: SensorSection
+
+
+@dataclass(frozen=True)
+class PFSection:
+    particles: int
+    alpha: float
+    init_sigma_xy_m: float
+    init_sigma_theta_rad: float
+    motion_k_d: float
+    motion_k_theta: float
+    motion_floor_xy_m: float
+    motion_floor_theta_rad: float
+    gps_sigma_m: float
+    heading_sigma_rad: float
+
+
+@dataclass(frozen=True)
+class FSMSection:
+    base_fwd_mps: float
+    osc_period_s: float
+    osc_sigma_radps: float
+    blob_enter_val: float
+    blob_exit_val: float
+    blob_exit_count: int
+    recover_speed_mps: float
+    recover_min_dist_m: float
+    recover_timeout_s: float
+    stuck_pos_eps_m: float
+    stuck_time_s: float
+
+
+@dataclass(frozen=True)
+class AgentSection:
+    telemetry_period_s: float
+    telemetry_particles: int
+    response_timeout_s: float
+    pf: PFSection
+    fsm: FSMSection
+
+
+@dataclass(frozen=True)
+class SupervisorSection:
+    grid_cells: int
+    blob_count: int
+    blob_sigma_cells: float
+    blob_centers_m: tuple[tuple[float, float], ...]
+    blob_min_separation_m: float
+    blob_spawn_clearance_m: float
+    field_noise_sigma: float
+    blob_threshold: float
+    sample_noise_sigma: float
+    evaporation: float
+    block_radius_m: float
+    bullseye_radius_m: float
+    hotspots_to_stop: int
+
+
+@dataclass(frozen=True)
+class Config:
+    run: RunSection
+    clock: ClockSection
+    transport: TransportSection
+    weather: WeatherTable
+    world: WorldSection
+    agent: AgentSection
+    supervisor: SupervisorSection
+
+    @property
+    def active_weather(self) -> Weather:
+        """Weather parameters of the run's selected weather."""
+        return self.weather.get(self.run.weather)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (tuples as lists), the shape of the TOML file."""
+        return _to_plain(dataclasses.asdict(self))
+
+    def to_toml(self) -> str:
+        """The resolved configuration as TOML text, loadable with :func:`load_config`."""
+        return tomli_w.dumps(self.to_dict())
+
+
+# ----------------------------------------------------------------------------- loading
+
+_RUN_ID_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+def _to_plain(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_to_plain(v) for v in obj]
+    return obj
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any], source: str, prefix: str,
+           origin: dict[str, str]) -> None:
+    """Lay ``over`` onto ``base`` in place; keys must already exist in ``base``."""
+    for key, value in over.items():
+        dotted = f"{prefix}{key}"
+        if key not in base:
+            known = ", ".join(sorted(base))
+            raise ConfigError(f"{source}: unknown key '{dotted}' (known here: {known})")
+        if isinstance(base[key], dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{source}: '{dotted}' must be a table, got {value!r}")
+            _merge(base[key], value, source, dotted + ".", origin)
+        else:
+            base[key] = value
+            origin[dotted] = source
+
+
+def _convert(tp: Any, value: Any, key: str, origins: dict[str, str]) -> Any:
+    """Check ``value`` against the annotation ``tp`` and convert it (lists to tuples)."""
+    origin = get_origin(tp)
+    source = origins.get(key.split("[")[0], DEFAULT_SOURCE)
+    where = f"{source}: '{key}'"
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where} must be a table")
+        return _build(typing.cast(type, tp), value, key + ".", origins)
+    if origin is Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            raise ConfigError(f"{where} must be one of {list(choices)}, got {value!r}")
+        return value
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where} must be an array, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{key}[{i}]", origins) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{where} must have {len(args)} elements, got {len(value)}")
+        return tuple(_convert(a, v, f"{key}[{i}]", origins)
+                     for i, (a, v) in enumerate(zip(args, value, strict=True)))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where} must be finite, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string, got {value!r}")
+        return value
+    if isinstance(tp, types.UnionType):  # pragma: no cover - not used by the schema
+        raise ConfigError(f"{where}: unions are not supported")
+    raise ConfigError(f"{where}: unsupported type {tp!r}")
+
+
+def _build(cls: type, data: dict[str, Any], prefix: str, origins: dict[str, str]) -> Any:
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    names = {f.name for f in dataclasses.fields(cls)}
+    source = origins.get("", DEFAULT_SOURCE)
+    for extra in sorted(set(data) - names):
+        raise ConfigError(f"{source}: unknown key '{prefix}{extra}'")
+    for f in dataclasses.fields(cls):
+        if f.name not in data:
+            raise ConfigError(f"{source}: missing key '{prefix}{f.name}'")
+        kwargs[f.name] = _convert(hints[f.name], data[f.name], prefix + f.name, origins)
+    return cls(**kwargs)
+
+
+def default_dict() -> dict[str, Any]:
+    """The shipped defaults as a nested dict."""
+    text = resources.files("rant").joinpath("default.toml").read_text(encoding="utf-8")
+    return tomllib.loads(text)
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``section.key=value`` (value in TOML syntax, bare words taken as strings)."""
+    if "=" not in text:
+        raise ConfigError(f"override '{text}': expected section.key=value")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ConfigError(f"override '{text}': empty key")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def _nest(path: list[str], value: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {path[-1]: value}
+    for part in reversed(path[:-1]):
+        out = {part: out}
+    return out
+
+
+def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
+    """Defaults, then the TOML file at ``path`` (if any), then ``section.key=value`` overrides."""
+    data = default_dict()
+    origin: dict[str, str] = {}
+    if path:
+        p = Path(path)
+        try:
+            user = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError as exc:
+            raise ConfigError(f"config file {p} does not exist") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+        _merge(data, user, str(p), "", origin)
+    for text in overrides:
+        keys, value = parse_override(text)
+        _merge(data, _nest(keys, value), f"override '{text}'", "", origin)
+    cfg = _build(Config, data, "", origin)
+    _check(cfg, origin)
+    return typing.cast(Config, cfg)
+
+
+def _check(cfg: Config, origin: dict[str, str]) -> None:
+    """Range checks that the type system cannot express."""
+
+    def fail(key: str, msg: str) -> None:
+        raise ConfigError(f"{origin.get(key, DEFAULT_SOURCE)}: '{key}' {msg}")
+
+    if not 1 <= cfg.run.robots <= 500:
+        fail("run.robots", f"must be between 1 and 500, got {cfg.run.robots}")
+    if cfg.run.duration_s <= 0:
+        fail("run.duration_s", "must be positive")
+    if cfg.run.seed < 0:
+        fail("run.seed", "must be a non-negative integer")
+    if cfg.run.run_id and not _RUN_ID_RE.match(cfg.run.run_id):
+        fail("run.run_id", "may hold only letters, digits, '_', '-', '.' (1-64 characters)")
+    if cfg.clock.period_s <= 0:
+        fail("clock.period_s", "must be positive")
+    if cfg.clock.realtime_factor <= 0:
+        fail("clock.realtime_factor", "must be positive")
+    for name in ("clear", "fog", "rain"):
+        w = cfg.weather.get(name)
+        if not 0.0 <= w.radio_loss < 1.0:
+            fail(f"weather.{name}.radio_loss", "must be in [0, 1)")
+        if w.sample_period_s <= 0:
+            fail(f"weather.{name}.sample_period_s", "must be positive")
+    if cfg.agent.pf.particles < 1:
+        fail("agent.pf.particles", "must be at least 1")
+    if not 0.0 <= cfg.agent.pf.alpha <= 1.0:
+        fail("agent.pf.alpha", "must be in [0, 1]")
+    if not 0.0 < cfg.supervisor.evaporation <= 1.0:
+        fail("supervisor.evaporation", "must be in (0, 1]")
+    if cfg.world.physics_substeps < 1:
+        fail("world.physics_substeps", "must be at least 1")
+
+
+def with_overrides(cfg: Config, overrides: typing.Sequence[str]) -> Config:
+    """A copy of ``cfg`` with further ``section.key=value`` overrides applied."""
+    data = cfg.to_dict()
+    origin: dict[str, str] = {}
+    for text in overrides:
+        keys, value = parse_override(text)
+        _merge(data, _nest(keys, value), f"override '{text}'", "", origin)
+    out = typing.cast(Config, _build(Config, data, "", origin))
+    _check(out, origin)
+    return out
+
+
+def config_from_dict(data: dict[str, Any], source: str = "dict") -> Config:
+    """Build a Config from a complete nested dict (as written by :meth:`Config.to_dict`)."""
+    cfg = typing.cast(Config, _build(Config, data, "", {"": source}))
+    _check(cfg, {})
+    return cfg

@@ -1,0 +1,269 @@
+"""Every message RANT puts on the wire, as typed msgspec Structs encoded as msgpack maps.
+
+The wire is plain msgpack: each payload is a map with a ``type`` tag (the paper's names
+for paper messages) and named fields, so any msgpack reader can decode it. Decoding here
+validates type, ranges and finiteness (msgspec constraints reject NaN and inf), and
+:class:`Codec` adds the run-level checks (robot id known, sender matches its key).
+Nothing that fails validation leaves :meth:`Codec.decode`: it returns ``None``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import msgspec
+from msgspec import Meta
+
+# Bounds are generous sanity limits, not physics: they keep hostile numbers out.
+Coord = Annotated[float, Meta(ge=-100.0, le=100.0)]  # m, world frame
+Angle = Annotated[float, Meta(ge=-1000.0, le=1000.0)]  # rad, any winding
+Speed = Annotated[float, Meta(ge=-1000.0, le=1000.0)]  # rad/s or m/s
+Value = Annotated[float, Meta(ge=-1e6, le=1e6)]  # richness, gradients, pheromone
+Unit = Annotated[float, Meta(ge=0.0, le=1.0)]  # probability or fraction
+Tick = Annotated[int, Meta(ge=0, le=2**40)]
+RobotId = Annotated[int, Meta(ge=0, le=100_000)]
+Count = Annotated[int, Meta(ge=0, le=1_000_000)]
+Text = Annotated[str, Meta(max_length=64)]
+Reading = Annotated[float, Meta(ge=0.0, le=1e5)]  # IR counts
+
+IR_SENSORS = 16
+
+
+class _Msg(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type"):
+    """Base of every message: frozen, strict, tagged."""
+
+
+# ------------------------------------------------------------------ body link (lossless)
+
+
+class Sensors(_Msg, tag="SENSORS"):
+    """World -> its agent, once per tick: what the robot's own sensors read at ``tick``.
+
+    ``n_down`` is how many radio-down messages the supervisor published to this robot in
+    tick ``tick - 1``; the agent waits for exactly that many before acting on ``tick``.
+    ``truth`` is set only in the ``truth`` localisation mode (an oracle, for upper bounds).
+    """
+
+    tick: Tick
+    robot: RobotId
+    enc_l: Angle  # rad of left wheel rotation since the previous tick
+    enc_r: Angle  # rad of right wheel rotation since the previous tick
+    compass: Angle  # rad, heading from +y towards +x, with noise
+    ir: Annotated[list[Reading], Meta(min_length=IR_SENSORS, max_length=IR_SENSORS)]
+    n_down: Count
+    gps: Annotated[list[Coord], Meta(min_length=2, max_length=2)] | None = None
+    truth: Annotated[list[Angle], Meta(min_length=3, max_length=3)] | None = None
+
+
+class WheelCmd(_Msg, tag="WHEEL_CMD"):
+    """Agent -> world: wheel angular speeds (rad/s) to hold during ``tick``."""
+
+    tick: Tick
+    robot: RobotId
+    left: Speed
+    right: Speed
+
+
+# ---------------------------------------------------------------- clock (lossless)
+
+
+class Hello(_Msg, tag="HELLO"):
+    """World or supervisor -> all, repeated until everyone is ready (join handshake)."""
+
+    role: Literal["world", "supervisor"]
+    robots: Count
+
+
+class Ready(_Msg, tag="READY"):
+    """Any process -> world/supervisor: my subscriptions are up and I have heard hellos."""
+
+    role: Literal["agent", "supervisor"]
+    id: RobotId
+
+
+class TickStart(_Msg, tag="TICK"):
+    """World -> supervisor: tick ``tick`` has begun; ``live`` agents take part in it."""
+
+    tick: Tick
+    live: Annotated[list[RobotId], Meta(max_length=100_000)]
+
+
+class AgentDone(_Msg, tag="AGENT_DONE"):
+    """Agent -> supervisor: I finished ``tick`` and published ``n_up`` radio messages in it."""
+
+    tick: Tick
+    robot: RobotId
+    n_up: Count
+
+
+class SupervisorDone(_Msg, tag="SUPERVISOR_DONE"):
+    """Supervisor -> world: tick handled; ``n_down[k]`` radio messages went to robot k."""
+
+    tick: Tick
+    n_down: Annotated[list[Count], Meta(max_length=100_000)]
+    stop: Literal["", "all_hotspots"] = ""
+
+
+class Stop(_Msg, tag="STOP"):
+    """World -> all: the run ends after ``tick`` for ``reason``; write outputs and exit."""
+
+    tick: Tick
+    reason: Literal["all_hotspots", "time_limit", "interrupted", "world_failed"]
+
+
+class Truth(_Msg, tag="TRUTH"):
+    """World -> evaluator/recorder: true pose of ``robot`` at ``tick`` (never to agents)."""
+
+    tick: Tick
+    robot: RobotId
+    x: Coord
+    y: Coord
+    theta: Angle
+
+
+# ------------------------------------------------------------------- radio (lossy)
+
+
+class SampleRequest(_Msg, tag="SAMPLE_REQUEST"):
+    """Robot -> supervisor: sample the richness at my estimated pose (paper II-D)."""
+
+    robot: RobotId
+    tick: Tick
+    seq: Count
+    x: Coord
+    y: Coord
+
+
+class Bullseye(_Msg, tag="BULLSEYE"):
+    """Robot -> supervisor: I believe a hotspot centre is at (x, y)."""
+
+    robot: RobotId
+    tick: Tick
+    seq: Count
+    x: Coord
+    y: Coord
+
+
+class Telemetry(_Msg, tag="TELEMETRY"):
+    """Robot -> supervisor: pose estimate, FSM mode and a subsample of particles."""
+
+    robot: RobotId
+    tick: Tick
+    seq: Count
+    x: Coord
+    y: Coord
+    theta: Angle
+    mode: Literal["EXPLORE", "BLOB", "RECOVER", "UNSTUCK", "IDLE"]
+    neff: Annotated[float, Meta(ge=0.0, le=1e6)] = 0.0
+    particles: Annotated[list[Coord], Meta(max_length=2000)] = []
+
+
+class SampleResponse(_Msg, tag="SAMPLE_RESPONSE"):
+    """Supervisor -> robot: noisy R and grad R at the request, plus pheromone cues."""
+
+    robot: RobotId
+    tick: Tick
+    seq: Count  # seq of the request answered
+    x: Coord
+    y: Coord
+    r: Value
+    gx: Value
+    gy: Value
+    blocked: bool = False
+    pheromone: Value = 0.0
+    pgx: Value = 0.0
+    pgy: Value = 0.0
+
+
+class Block(_Msg, tag="BLOCK"):
+    """Supervisor -> robot: a confirmed hotspot disc of radius ``r`` is now forbidden."""
+
+    robot: RobotId
+    tick: Tick
+    x: Coord
+    y: Coord
+    r: Annotated[float, Meta(gt=0.0, le=100.0)]
+
+
+class StopAll(_Msg, tag="STOP_ALL"):
+    """Supervisor -> robot: the mission is over."""
+
+    robot: RobotId
+    tick: Tick
+    reason: Text
+    hotspots: Count
+
+
+class EnvState(_Msg, tag="ENV"):
+    """Supervisor -> all: the weather in force and its parameters (paper II-C)."""
+
+    weather: Literal["clear", "fog", "rain"]
+    speed_factor: Annotated[float, Meta(gt=0.0, le=10.0)]
+    slip_sigma: Annotated[float, Meta(ge=0.0, le=10.0)]
+    motion_noise_factor: Annotated[float, Meta(gt=0.0, le=100.0)]
+    sample_period_s: Annotated[float, Meta(gt=0.0, le=1000.0)]
+    gradient_gain: Annotated[float, Meta(ge=0.0, le=100.0)]
+    radio_loss: Unit
+
+
+RadioUp = SampleRequest | Bullseye | Telemetry
+RadioDown = SampleResponse | Block | StopAll
+ClockMsg = Hello | Ready | TickStart | AgentDone | SupervisorDone | Stop
+
+_encoder = msgspec.msgpack.Encoder()
+
+
+def encode(msg: _Msg) -> bytes:
+    """Encode any message as a msgpack map with its ``type`` tag."""
+    return _encoder.encode(msg)
+
+
+class Codec:
+    """Validating decoder for one run: typed decode, then run-level checks.
+
+    ``decode`` never raises on bad input: it returns ``None`` and bumps ``invalid``.
+    """
+
+    def __init__(self, robots: int) -> None:
+        self.robots = robots
+        self.invalid = 0
+        self._decoders: dict[object, msgspec.msgpack.Decoder] = {}
+
+    def _decoder(self, tp: object) -> msgspec.msgpack.Decoder:
+        dec = self._decoders.get(tp)
+        if dec is None:
+            dec = msgspec.msgpack.Decoder(tp)
+            self._decoders[tp] = dec
+        return dec
+
+    def decode(self, tp: object, data: bytes, sender: int | None = None) -> object | None:
+        """Decode ``data`` as ``tp`` (a Struct type or union); ``None`` if invalid.
+
+        ``sender`` is the robot id taken from the key the payload arrived on; when given,
+        a message claiming another robot id is refused (no forging other robots).
+        """
+        try:
+            msg = self._decoder(tp).decode(data)
+        except (msgspec.DecodeError, msgspec.ValidationError, ValueError, TypeError,
+                OverflowError, RecursionError):
+            self.invalid += 1
+            return None
+        if not self._run_checks(msg, sender):
+            self.invalid += 1
+            return None
+        return msg
+
+    def _run_checks(self, msg: object, sender: int | None) -> bool:
+        robot = getattr(msg, "robot", None)
+        if robot is not None:
+            if robot >= self.robots:
+                return False
+            if sender is not None and robot != sender:
+                return False
+        if isinstance(msg, Ready) and msg.role == "agent" and msg.id >= self.robots:
+            return False
+        if isinstance(msg, SupervisorDone) and len(msg.n_down) != self.robots:
+            return False
+        if isinstance(msg, TickStart) and any(r >= self.robots for r in msg.live):
+            return False
+        return True

@@ -1,0 +1,1 @@
+"""RANT supervisor process."""

@@ -1,0 +1,1 @@
+"""RANT world process."""
