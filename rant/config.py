@@ -175,18 +175,45 @@ class AgentSection:
 @dataclass(frozen=True)
 class SupervisorSection:
     grid_cells: int
+    field_seed: int
     blob_count: int
     blob_sigma_cells: float
     blob_centers_m: tuple[tuple[float, float], ...]
     blob_min_separation_m: float
     blob_spawn_clearance_m: float
+    blob_wall_margin_m: float
     field_noise_sigma: float
     blob_threshold: float
     sample_noise_sigma: float
+    gradient_noise_sigma: float
     evaporation: float
     block_radius_m: float
     bullseye_radius_m: float
     hotspots_to_stop: int
+
+    def __post_init__(self) -> None:
+        """Range checks of the supervisor keys (the type checks are done by the loader)."""
+        bad = []
+        if self.grid_cells < 3:
+            bad.append(("grid_cells", "must be at least 3"))
+        if self.field_seed < -1:
+            bad.append(("field_seed", "must be -1 (use the run seed) or a seed >= 0"))
+        if self.blob_count < 1:
+            bad.append(("blob_count", "must be at least 1"))
+        if not 0.0 < self.blob_threshold < 1.0:
+            bad.append(("blob_threshold", "must be in (0, 1)"))
+        for key in ("blob_sigma_cells", "block_radius_m", "bullseye_radius_m"):
+            if getattr(self, key) <= 0:
+                bad.append((key, "must be positive"))
+        for key in ("blob_min_separation_m", "blob_spawn_clearance_m", "blob_wall_margin_m",
+                    "field_noise_sigma", "sample_noise_sigma", "gradient_noise_sigma"):
+            if getattr(self, key) < 0:
+                bad.append((key, "must not be negative"))
+        if self.hotspots_to_stop < 1:
+            bad.append(("hotspots_to_stop", "must be at least 1"))
+        if bad:
+            key, msg = bad[0]
+            raise ConfigError(f"'supervisor.{key}' {msg}")
 
 
 @dataclass(frozen=True)
