@@ -102,13 +102,23 @@ class SupervisorDone(_Msg, tag="SUPERVISOR_DONE"):
     tick: Tick
     n_down: Annotated[list[Count], Meta(max_length=100_000)]
     stop: Literal["", "all_hotspots"] = ""
+    hotspots: Count = 0
 
 
 class Stop(_Msg, tag="STOP"):
     """World -> all: the run ends after ``tick`` for ``reason``; write outputs and exit."""
 
     tick: Tick
-    reason: Literal["all_hotspots", "time_limit", "interrupted", "world_failed"]
+    reason: Literal["all_hotspots", "time_limit", "interrupted"]
+
+
+class Progress(_Msg, tag="PROGRESS"):
+    """World -> launcher, a few times a second: how far the run is."""
+
+    tick: Tick
+    total: Tick
+    live: Count
+    hotspots: Count
 
 
 class Truth(_Msg, tag="TRUTH"):
@@ -208,7 +218,7 @@ class EnvState(_Msg, tag="ENV"):
 
 RadioUp = SampleRequest | Bullseye | Telemetry
 RadioDown = SampleResponse | Block | StopAll
-ClockMsg = Hello | Ready | TickStart | AgentDone | SupervisorDone | Stop
+ClockMsg = Hello | Ready | TickStart | AgentDone | SupervisorDone | Stop | Progress
 
 _encoder = msgspec.msgpack.Encoder()
 
@@ -264,6 +274,4 @@ class Codec:
             return False
         if isinstance(msg, SupervisorDone) and len(msg.n_down) != self.robots:
             return False
-        if isinstance(msg, TickStart) and any(r >= self.robots for r in msg.live):
-            return False
-        return True
+        return not (isinstance(msg, TickStart) and any(r >= self.robots for r in msg.live))

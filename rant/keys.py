@@ -1,0 +1,86 @@
+"""Key expressions of a run: everything lives under ``rant/<run_id>/``.
+
+One function per key so no process spells a key by hand. The tree:
+
+- ``robot/<k>/sensors``, ``robot/<k>/cmd`` — body link (world <-> its agent, lossless)
+- ``radio/up/<k>``, ``radio/down/<k>`` — radio (agent <-> supervisor, lossy)
+- ``clock/hello/<role>``, ``clock/ready/<role>/<k>``, ``clock/tick``,
+  ``clock/done/agent/<k>``, ``clock/done/supervisor``, ``clock/stop`` — lockstep clock
+- ``truth/<k>`` — true poses (evaluator and recorder only)
+- ``env`` — weather state; ``progress`` — run progress for the launcher
+- ``alive/<role>/<k>`` — liveliness tokens
+"""
+
+from __future__ import annotations
+
+
+class Keys:
+    """Key expressions for run ``run_id``."""
+
+    def __init__(self, run_id: str) -> None:
+        if not run_id or any(c in run_id for c in "/*$?#"):
+            raise ValueError(f"run id {run_id!r} is not a valid key chunk")
+        self.root = f"rant/{run_id}"
+
+    def sensors(self, robot: int | str) -> str:
+        """World -> agent ``robot``: per-tick sensor packet."""
+        return f"{self.root}/robot/{robot}/sensors"
+
+    def cmd(self, robot: int | str) -> str:
+        """Agent ``robot`` -> world: wheel command."""
+        return f"{self.root}/robot/{robot}/cmd"
+
+    def radio_up(self, robot: int | str) -> str:
+        """Agent ``robot`` -> supervisor radio."""
+        return f"{self.root}/radio/up/{robot}"
+
+    def radio_down(self, robot: int | str) -> str:
+        """Supervisor -> agent ``robot`` radio (broadcasts are sent per robot)."""
+        return f"{self.root}/radio/down/{robot}"
+
+    def hello(self, role: str) -> str:
+        """Join handshake hello from ``role`` (world or supervisor)."""
+        return f"{self.root}/clock/hello/{role}"
+
+    def ready(self, role: str, ident: int | str = 0) -> str:
+        """Join handshake answer."""
+        return f"{self.root}/clock/ready/{role}/{ident}"
+
+    def tick(self) -> str:
+        """World -> supervisor: tick start with the live set."""
+        return f"{self.root}/clock/tick"
+
+    def agent_done(self, robot: int | str) -> str:
+        """Agent -> supervisor: tick done with its radio count."""
+        return f"{self.root}/clock/done/agent/{robot}"
+
+    def supervisor_done(self) -> str:
+        """Supervisor -> world: tick done with per-robot radio counts."""
+        return f"{self.root}/clock/done/supervisor"
+
+    def stop(self) -> str:
+        """World -> all: the run ends."""
+        return f"{self.root}/clock/stop"
+
+    def truth(self, robot: int | str) -> str:
+        """World -> evaluator: true pose of ``robot``."""
+        return f"{self.root}/truth/{robot}"
+
+    def env(self) -> str:
+        """Supervisor -> all: environment (weather) state."""
+        return f"{self.root}/env"
+
+    def progress(self) -> str:
+        """World -> launcher: progress reports."""
+        return f"{self.root}/progress"
+
+    def alive(self, role: str, ident: int | str = 0) -> str:
+        """Liveliness token of a process."""
+        return f"{self.root}/alive/{role}/{ident}"
+
+    def robot_of(self, key: str) -> int | None:
+        """The robot id in the last chunk of ``key``, or None if it is not an integer."""
+        last = key.rsplit("/", 1)[-1]
+        if last == "sensors" or last == "cmd":
+            last = key.rsplit("/", 2)[-2]
+        return int(last) if last.isdigit() and len(last) < 7 else None

@@ -1,0 +1,79 @@
+"""The lossy radio link between agents and the supervisor, and per-process message counts.
+
+Loss is decided at the sender by a generator seeded from the run seed, so a lossy run is
+as reproducible as a clean one: a dropped message is simply never put on the wire. The body
+link (world <-> its agent) and the clock never go through here: they are never lossy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from rant.messages import encode
+
+
+@dataclass
+class Counters:
+    """What one process sent, lost to the radio, and refused as invalid."""
+
+    sent: int = 0  # radio messages offered to the radio
+    dropped: int = 0  # of those, lost by the radio model
+    invalid: int = 0  # inbound payloads refused by validation
+    lost_in_transit: int = 0  # counted messages that never arrived (real network loss)
+    digest: hashlib._Hash = field(default_factory=lambda: hashlib.blake2b(digest_size=16))
+
+    def record(self, key: str, payload: bytes) -> None:
+        """Fold one published payload into the process's message digest."""
+        self.digest.update(key.encode())
+        self.digest.update(len(payload).to_bytes(4, "little"))
+        self.digest.update(payload)
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready view."""
+        return {"sent": self.sent, "dropped": self.dropped, "invalid": self.invalid,
+                "lost_in_transit": self.lost_in_transit, "digest": self.digest.hexdigest()}
+
+
+class Radio:
+    """Sender side of the lossy radio: ``send`` publishes a message unless the channel drops it."""
+
+    def __init__(self, loss: float, rng: np.random.Generator, counters: Counters) -> None:
+        if not 0.0 <= loss < 1.0:
+            raise ValueError(f"radio loss must be in [0, 1), got {loss}")
+        self.loss = loss
+        self.rng = rng
+        self.counters = counters
+
+    def send(self, pub: zenoh.Publisher, key: str, msg: object) -> bool:
+        """Offer ``msg`` to the radio; True if it went on the wire."""
+        self.counters.sent += 1
+        # One draw per message whatever the loss, so changing loss never shifts other draws.
+        if self.rng.random() < self.loss:
+            self.counters.dropped += 1
+            return False
+        payload = encode(msg)  # type: ignore[arg-type]
+        self.counters.record(key, payload)
+        pub.put(payload)
+        return True
+
+
+def put(pub: zenoh.Publisher, key: str, msg: object, counters: Counters | None = None) -> None:
+    """Publish a lossless message (body link or clock), folding it into the digest."""
+    payload = encode(msg)  # type: ignore[arg-type]
+    if counters is not None:
+        counters.record(key, payload)
+    pub.put(payload)
+
+
+def write_stats(path: Path, data: dict[str, object]) -> None:
+    """Write a process's stats file atomically (tmp + rename), so a crash never leaves half."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    tmp.replace(path)

@@ -1,0 +1,161 @@
+"""Zenoh transport: a session factory and a per-process node whose callbacks only enqueue.
+
+Every subscription of a process feeds one thread-safe inbox; the process's own loop drains
+it (no work on Zenoh's threads, DESIGN section 8 and zenoh-python's concepts). Sessions are
+peers on loopback with multicast scouting off by default; a user json5 file is laid under
+our settings so TLS, authentication and access control pass straight through.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import queue
+import socket
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from rant.config import TransportSection
+
+
+@dataclass(frozen=True)
+class Inbound:
+    """One received sample: which subscription (``topic``), its key, payload, and kind."""
+
+    topic: str
+    key: str
+    payload: bytes
+    alive: bool = True  # False only for liveliness DELETE samples
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """A ``tcp/host:port`` endpoint on a port that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        port = s.getsockname()[1]
+    return f"tcp/{host}:{port}"
+
+
+def make_config(transport: TransportSection, listen: Sequence[str] = (),
+                connect: Sequence[str] = ()) -> zenoh.Config:
+    """Zenoh config: the user's json5 file (if any) with our mode, endpoints and lease on top."""
+    if transport.zenoh_config:
+        conf = zenoh.Config.from_file(transport.zenoh_config)
+    else:
+        conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(transport.mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("transport/link/tx/lease", str(transport.lease_ms))
+    conf.insert_json5("transport/link/tx/keep_alive", "4")
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    elif not transport.zenoh_config:
+        conf.insert_json5("listen/endpoints", "[]")
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return conf
+
+
+class Node:
+    """A process's presence on the network: one session, one inbox, declared publishers.
+
+    Use as a context manager so the session (and its callback threads) always closes.
+    """
+
+    def __init__(self, conf: zenoh.Config) -> None:
+        self.session = zenoh.open(conf)
+        self.inbox: queue.SimpleQueue[Inbound] = queue.SimpleQueue()
+        self._subs: list[Any] = []
+        self._pubs: dict[str, zenoh.Publisher] = {}
+        self._tokens: list[zenoh.LivelinessToken] = []
+
+    def __enter__(self) -> Node:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (idempotent)."""
+        if self.session is None:
+            return
+        for entity in [*self._tokens, *self._subs, *self._pubs.values()]:
+            with contextlib.suppress(zenoh.ZError):
+                entity.undeclare()
+        self._subs.clear()
+        self._pubs.clear()
+        self._tokens.clear()
+        self.session.close()
+        self.session = None  # type: ignore[assignment]
+
+    def subscribe(self, key: str, topic: str) -> None:
+        """Deliver every sample on ``key`` (may hold wildcards) to the inbox as ``topic``."""
+        put = self.inbox.put
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            put(Inbound(topic, str(sample.key_expr), sample.payload.to_bytes()))
+
+        self._subs.append(self.session.declare_subscriber(key, on_sample))
+
+    def watch_alive(self, key: str, topic: str = "alive") -> None:
+        """Deliver liveliness PUT / DELETE of tokens matching ``key`` (history included)."""
+        put = self.inbox.put
+        delete = zenoh.SampleKind.DELETE
+
+        def on_token(sample: zenoh.Sample) -> None:
+            put(Inbound(topic, str(sample.key_expr), b"", sample.kind != delete))
+
+        self._subs.append(
+            self.session.liveliness().declare_subscriber(key, on_token, history=True))
+
+    def declare_alive(self, key: str) -> None:
+        """Declare this process's liveliness token."""
+        self._tokens.append(self.session.liveliness().declare_token(key))
+
+    def publisher(self, key: str, express: bool = False) -> zenoh.Publisher:
+        """A publisher declared once and reused (no per-message allocation of Zenoh objects).
+
+        ``express`` skips batching: for the tick and command traffic the barrier waits on.
+        """
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                key, express=express, congestion_control=zenoh.CongestionControl.BLOCK)
+            self._pubs[key] = pub
+        return pub
+
+    def next(self, timeout: float) -> Inbound | None:
+        """The next inbound sample, or None after ``timeout`` seconds."""
+        try:
+            return self.inbox.get(timeout=max(timeout, 0.0))
+        except queue.Empty:
+            return None
+
+    def drain(self) -> list[Inbound]:
+        """Everything waiting in the inbox now, without blocking."""
+        out: list[Inbound] = []
+        get = self.inbox.get_nowait
+        while True:
+            try:
+                out.append(get())
+            except queue.Empty:
+                return out
+
+
+class Deadline:
+    """A wall-clock deadline for waits with timeouts."""
+
+    def __init__(self, seconds: float) -> None:
+        self.end = time.monotonic() + seconds
+
+    def left(self) -> float:
+        """Seconds remaining (never negative)."""
+        return max(0.0, self.end - time.monotonic())
+
+    def expired(self) -> bool:
+        """True once the deadline has passed."""
+        return time.monotonic() >= self.end

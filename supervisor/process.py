@@ -1,0 +1,259 @@
+"""The supervisor process: holds the field and the shared maps, answers the radio.
+
+Tick ``t``: learn the live set from TICK(t); wait for every live agent's AGENT_DONE(t, n_up)
+and exactly ``n_up`` radio messages from each; handle them in canonical order (robot id,
+then sequence number) so the result never depends on arrival order; offer the replies to
+the lossy radio; publish SUPERVISOR_DONE(t) with how many went to each robot.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+from rant.config import Config
+from rant.keys import Keys
+from rant.lifecycle import run_dir, run_id
+from rant.messages import (
+    AgentDone,
+    Codec,
+    EnvState,
+    Hello,
+    RadioUp,
+    Ready,
+    Stop,
+    SupervisorDone,
+    TickStart,
+)
+from rant.radio import Counters, Radio, put, write_stats
+from rant.rng import stream
+from rant.transport import Deadline, Inbound, Node, make_config
+
+log = logging.getLogger("rant.supervisor")
+
+
+class Judge(Protocol):
+    """What the supervisor loop needs of the referee (supervisor.referee.Referee has it)."""
+
+    stop_reason: str
+    hotspots_found: int
+
+    def handle(self, tick: int, msgs: list[Any], live: list[int]) -> list[Any]: ...
+    def end_tick(self, tick: int) -> None: ...
+
+
+class WorldGoneError(RuntimeError):
+    """The world's liveliness token vanished: there is no clock any more."""
+
+
+def env_state(cfg: Config) -> EnvState:
+    """The environment state message of the run's weather."""
+    w = cfg.active_weather
+    return EnvState(weather=cfg.run.weather, speed_factor=w.speed_factor,
+                    slip_sigma=w.slip_sigma, motion_noise_factor=w.motion_noise_factor,
+                    sample_period_s=w.sample_period_s, gradient_gain=w.gradient_gain,
+                    radio_loss=w.radio_loss)
+
+
+def write_environment_state(cfg: Config, out: Path) -> None:
+    """``environment_state.json`` in the run folder (paper II-C)."""
+    import msgspec
+
+    data = msgspec.to_builtins(env_state(cfg))
+    tmp = out / "environment_state.json.tmp"
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    tmp.replace(out / "environment_state.json")
+
+
+class SupervisorProcess:
+    """State and steps of the supervisor's loop."""
+
+    def __init__(self, cfg: Config, node: Node, judge: Judge) -> None:
+        self.cfg = cfg
+        self.node = node
+        self.judge = judge
+        self.n = cfg.run.robots
+        self.keys = k = Keys(run_id(cfg))
+        self.codec = Codec(self.n)
+        self.counters = Counters()
+        self.radio = Radio(cfg.active_weather.radio_loss,
+                           stream(cfg.run.seed, "supervisor", 0, "radio"), self.counters)
+        self.env = env_state(cfg)
+        self.tick = 0
+        self.ticks_done = 0
+        self.stop: Stop | None = None
+        self.world_alive = True
+        self.dead: set[int] = set()
+        self.starts: dict[int, TickStart] = {}
+        self.done: dict[int, dict[int, AgentDone]] = defaultdict(dict)
+        self.up: dict[int, dict[int, list[Any]]] = defaultdict(lambda: defaultdict(list))
+        self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
+        self.pub_done = node.publisher(k.supervisor_done(), express=True)
+        self.pub_hello = node.publisher(k.hello("supervisor"))
+        self.pub_ready = node.publisher(k.ready("supervisor"))
+        self.pub_env = node.publisher(k.env())
+        node.subscribe(k.tick(), "tick")
+        node.subscribe(k.agent_done("*"), "done")
+        node.subscribe(k.radio_up("*"), "up")
+        node.subscribe(k.stop(), "stop")
+        node.watch_alive(f"{k.root}/alive/**")
+        node.subscribe(k.hello("world"), "hello")
+        node.declare_alive(k.alive("supervisor"))
+
+    def _handle(self, item: Inbound) -> None:
+        topic = item.topic
+        if topic == "up":
+            msg = self.codec.decode(RadioUp, item.payload, self.keys.robot_of(item.key))
+            if msg is not None and msg.tick >= self.tick:  # type: ignore[attr-defined]
+                self.up[msg.tick][msg.robot].append(msg)  # type: ignore[attr-defined]
+        elif topic == "done":
+            msg = self.codec.decode(AgentDone, item.payload, self.keys.robot_of(item.key))
+            if isinstance(msg, AgentDone) and msg.tick >= self.tick:
+                self.done[msg.tick][msg.robot] = msg
+        elif topic == "tick":
+            msg = self.codec.decode(TickStart, item.payload)
+            if isinstance(msg, TickStart) and msg.tick >= self.tick:
+                self.starts[msg.tick] = msg
+        elif topic == "hello":
+            if isinstance(self.codec.decode(Hello, item.payload), Hello):
+                put(self.pub_env, "", self.env)
+                put(self.pub_hello, "", Hello(role="supervisor", robots=self.n))
+                put(self.pub_ready, "", Ready(role="supervisor", id=0))
+        elif topic == "stop":
+            msg = self.codec.decode(Stop, item.payload)
+            if isinstance(msg, Stop):
+                self.stop = msg
+        elif topic == "alive":
+            parts = item.key.split("/")
+            role, ident = parts[-2], parts[-1]
+            if role == "agent" and ident.isdigit():
+                (self.dead.add if not item.alive else self.dead.discard)(int(ident))
+            elif role == "world" and not item.alive:
+                self.world_alive = False
+
+    def _wait(self, done: Callable[[], bool], timeout: float | None) -> bool:
+        deadline = Deadline(timeout) if timeout is not None else None
+        while not done():
+            if self.stop is not None:
+                return False
+            if not self.world_alive:
+                raise WorldGoneError("world disappeared")
+            wait = 0.5 if deadline is None else min(0.5, deadline.left())
+            item = self.node.next(wait)
+            if item is not None:
+                self._handle(item)
+            elif deadline is not None and deadline.expired():
+                return done()
+        return True
+
+    def _hello_until_first_tick(self) -> bool:
+        """Announce env and hello until the world starts tick 0 (agents wait for both)."""
+        deadline = Deadline(self.cfg.clock.startup_timeout_s)
+        while not self.starts:
+            if self.stop is not None:
+                return False
+            if deadline.expired():
+                raise TimeoutError("the world never started within the startup timeout")
+            put(self.pub_env, "", self.env)
+            put(self.pub_hello, "", Hello(role="supervisor", robots=self.n))
+            end = Deadline(self.cfg.clock.hello_period_s)
+            while not end.expired() and not self.starts:
+                item = self.node.next(end.left())
+                if item is not None:
+                    self._handle(item)
+        self.tick = min(self.starts)
+        return True
+
+    def step_tick(self) -> bool:
+        """Handle one tick; False when the run is over."""
+        t = self.tick
+        if not self._wait(lambda: t in self.starts, None):
+            return False
+        live = [r for r in self.starts[t].live if r not in self.dead]
+
+        def complete() -> bool:
+            done = self.done.get(t, {})
+            up = self.up.get(t, {})
+            return all(r in self.dead or (r in done and len(up.get(r, ())) >= done[r].n_up)
+                       for r in live)
+
+        if not self._wait(lambda: all(r in self.done.get(t, {}) or r in self.dead
+                                      for r in live), None):
+            return False
+        if not self._wait(complete, self.cfg.clock.message_timeout_s):
+            if self.stop is not None:
+                return False
+            for r in live:
+                d = self.done[t].get(r)
+                if d is not None:
+                    missing = d.n_up - len(self.up.get(t, {}).get(r, ()))
+                    self.counters.lost_in_transit += max(0, missing)
+        live = [r for r in live if r not in self.dead]
+        up = self.up.pop(t, {})
+        msgs = [m for r in sorted(up) for m in sorted(up[r], key=lambda m: m.seq)]
+        replies = self.judge.handle(t, msgs, live)
+        self.judge.end_tick(t)
+        n_down = [0] * self.n
+        for reply in replies:
+            r = reply.robot
+            if self.radio.send(self.pub_down[r], self.keys.radio_down(r), reply):
+                n_down[r] += 1
+        stop = self.judge.stop_reason
+        put(self.pub_done, self.keys.supervisor_done(),
+            SupervisorDone(tick=t, n_down=n_down, stop=stop,  # type: ignore[arg-type]
+                           hotspots=self.judge.hotspots_found), self.counters)
+        self.starts.pop(t, None)
+        self.done.pop(t, None)
+        self.tick = t + 1
+        self.ticks_done = t + 1
+        return True
+
+    def run(self) -> None:
+        """Join, then handle ticks until STOP."""
+        if not self._hello_until_first_tick():
+            return
+        while self.step_tick():
+            pass
+
+    def stats(self) -> dict[str, object]:
+        """The supervisor's facts of the run."""
+        return {"role": "supervisor", "ticks": self.ticks_done, **self.counters.as_dict(),
+                "invalid": self.codec.invalid, "hotspots": self.judge.hotspots_found,
+                "stop_reason": self.judge.stop_reason}
+
+
+def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
+         judge_factory: Callable[[Config], Judge] | None = None) -> int:
+    """Run the supervisor for one mission; returns a process exit code."""
+    out = run_dir(cfg)
+    write_environment_state(cfg, out)
+    if judge_factory is None:
+        from supervisor.referee import Referee
+
+        def judge_factory(c: Config) -> Judge:
+            return Referee(c, c.run.seed)
+
+    judge = judge_factory(cfg)
+    code = 0
+    t0 = time.monotonic()
+    with Node(make_config(cfg.transport, listen, connect)) as node:
+        proc = SupervisorProcess(cfg, node, judge)
+        try:
+            proc.run()
+        except KeyboardInterrupt:
+            code = 130
+        except (WorldGoneError, TimeoutError) as exc:
+            log.error("supervisor: %s", exc)
+            code = 4
+        finally:
+            save = getattr(judge, "save", None)
+            if save is not None:
+                save(out)
+            write_stats(out / "proc" / "supervisor.json",
+                        {**proc.stats(), "wall_time_s": time.monotonic() - t0})
+    return code

@@ -1,0 +1,5 @@
+"""Shared test setup."""
+
+import os
+
+os.environ.setdefault("RUST_LOG", "error")

@@ -1,0 +1,130 @@
+"""Minimal but real stand-ins for the three process cores, for fast clock tests.
+
+They exercise the runtime (every message really crosses Zenoh) without the cost of
+physics, particle filters or the field: the sim integrates wheel speeds kinematically,
+the mind drives and samples on a fixed schedule, the judge answers every request.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rant.config import Config
+from rant.messages import SampleRequest, SampleResponse, Sensors, Telemetry
+from rant.rng import stream
+
+
+@dataclass
+class Reading:
+    enc_l: float
+    enc_r: float
+    compass: float
+    gps: tuple[float, float] | None
+    ir: np.ndarray
+
+
+class KinematicSim:
+    """Unicycle integration of commanded wheel speeds; no obstacles."""
+
+    def __init__(self, cfg: Config) -> None:
+        self.cfg = cfg
+        self.n = cfg.run.robots
+        self.pose = np.zeros((self.n, 3))
+        self.pose[:, 0] = np.linspace(-1, 1, self.n)
+        self.wheels = np.zeros((self.n, 2))
+        self.enabled = np.ones(self.n, bool)
+        self.rng = stream(cfg.run.seed, "world", 0, "test")
+        self.obstacles: list[tuple[str, float, float, float]] = []
+
+    def set_wheels(self, robot: int, left: float, right: float) -> None:
+        if self.enabled[robot]:
+            self.wheels[robot] = (left, right)
+
+    def disable(self, robot: int) -> None:
+        self.enabled[robot] = False
+        self.wheels[robot] = 0.0
+
+    def step(self) -> None:
+        r = self.cfg.world.robot
+        dt = self.cfg.clock.period_s
+        v = (self.wheels[:, 0] + self.wheels[:, 1]) / 2 * r.wheel_radius_m
+        w = (self.wheels[:, 0] - self.wheels[:, 1]) * r.wheel_radius_m / r.track_m
+        self.pose[:, 2] += w * dt
+        self.pose[:, 0] += v * dt * np.sin(self.pose[:, 2])
+        self.pose[:, 1] += v * dt * np.cos(self.pose[:, 2])
+        np.clip(self.pose[:, :2], -4.8, 4.8, out=self.pose[:, :2])
+
+    def sense(self, tick: int) -> list[Reading]:
+        dt = self.cfg.clock.period_s
+        return [Reading(float(self.wheels[i, 0] * dt), float(self.wheels[i, 1] * dt),
+                        float(self.pose[i, 2] + self.rng.normal(0, 0.05)),
+                        (float(self.pose[i, 0]), float(self.pose[i, 1])), np.zeros(16))
+                for i in range(self.n)]
+
+    def true_pose(self, robot: int) -> tuple[float, float, float]:
+        x, y, th = self.pose[robot]
+        return float(x), float(y), float(th)
+
+
+@dataclass
+class Out:
+    left: float
+    right: float
+    radio_out: list[Any]
+    mode: str = "EXPLORE"
+
+
+@dataclass
+class EchoMind:
+    """Drives in a gentle curve, samples every 4 ticks, records what it saw."""
+
+    cfg: Config
+    robot: int
+    ticks: list[int] = field(default_factory=list)
+    responses: list[int] = field(default_factory=list)
+    seq: int = 0
+
+    def step(self, sensors: Sensors, radio_in: list[Any], env: Any) -> Out:
+        self.ticks.append(sensors.tick)
+        self.responses.extend(m.seq for m in radio_in if isinstance(m, SampleResponse))
+        out: list[Any] = []
+        if sensors.tick % 4 == 0 and sensors.gps is not None:
+            x, y = sensors.gps
+            out.append(SampleRequest(robot=self.robot, tick=sensors.tick, seq=self.seq,
+                                     x=x, y=y))
+            self.seq += 1
+        if sensors.tick % 10 == 0:
+            out.append(Telemetry(robot=self.robot, tick=sensors.tick, seq=self.seq, x=0.0,
+                                 y=0.0, theta=sensors.compass, mode="EXPLORE"))
+            self.seq += 1
+        return Out(3.0 + 0.1 * self.robot, 3.0, out)
+
+
+@dataclass
+class EchoJudge:
+    """Answers every SAMPLE_REQUEST with a value derived from its position."""
+
+    cfg: Config
+    stop_reason: str = ""
+    hotspots_found: int = 0
+    seen: list[tuple[int, int, int]] = field(default_factory=list)
+    stop_at_tick: int = -1
+
+    def handle(self, tick: int, msgs: list[Any], live: list[int]) -> list[Any]:
+        replies = []
+        for m in msgs:
+            self.seen.append((tick, m.robot, m.seq))
+            if isinstance(m, SampleRequest):
+                r = 0.5 + 0.5 * math.sin(m.x) * math.cos(m.y)
+                replies.append(SampleResponse(robot=m.robot, tick=tick, seq=m.seq, x=m.x,
+                                              y=m.y, r=r, gx=0.0, gy=0.0))
+        if tick == self.stop_at_tick:
+            self.stop_reason = "all_hotspots"
+        return replies
+
+    def end_tick(self, tick: int) -> None:
+        pass

@@ -1,0 +1,295 @@
+"""The world process: owns the simulation clock and drives the lockstep barrier.
+
+Tick ``t``: publish TICK(t, live) to the supervisor and one SENSORS(t) packet to each live
+agent (carrying how many radio messages the supervisor sent it in ``t-1``); wait for every
+live agent's WHEEL_CMD(t) and the supervisor's SUPERVISOR_DONE(t); apply, step, repeat.
+The tick only advances on messages, never on a guess; a robot whose liveliness token
+disappears is dropped from the barrier at once and its body stays as an obstacle.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from rant.config import Config
+from rant.keys import Keys
+from rant.lifecycle import run_dir, run_id
+from rant.messages import (
+    Codec,
+    Hello,
+    Progress,
+    Ready,
+    Sensors,
+    Stop,
+    SupervisorDone,
+    TickStart,
+    Truth,
+    WheelCmd,
+)
+from rant.radio import Counters, put, write_stats
+from rant.transport import Deadline, Inbound, Node, make_config
+
+log = logging.getLogger("rant.world")
+
+
+class Sim(Protocol):
+    """What the world loop needs of a simulation (world.sim.WorldSim implements it)."""
+
+    def set_wheels(self, robot: int, left: float, right: float) -> None: ...
+    def step(self) -> None: ...
+    def sense(self, tick: int) -> list[Any]: ...
+    def true_pose(self, robot: int) -> tuple[float, float, float]: ...
+    def disable(self, robot: int) -> None: ...
+
+
+class StartupError(RuntimeError):
+    """Not every process joined within the startup timeout."""
+
+
+class WorldProcess:
+    """State and steps of the world's loop; ``run`` does the whole run."""
+
+    def __init__(self, cfg: Config, node: Node, sim: Sim) -> None:
+        self.cfg = cfg
+        self.node = node
+        self.sim = sim
+        self.keys = Keys(run_id(cfg))
+        self.n = cfg.run.robots
+        self.codec = Codec(self.n)
+        self.counters = Counters()
+        self.total_ticks = max(1, round(cfg.run.duration_s / cfg.clock.period_s))
+        self.live: set[int] = set()
+        self.ever_joined: set[int] = set()
+        self.pending_join: set[int] = set()
+        self.lost: list[dict[str, int]] = []
+        self.joined: list[dict[str, int]] = []
+        self.supervisor_ready = False
+        self.supervisor_alive = True
+        self.n_down = [0] * self.n
+        self.hotspots = 0
+        self.tick = 0
+        self.stop_reason = ""
+        k = self.keys
+        self.pub_tick = node.publisher(k.tick(), express=True)
+        self.pub_sensors = [node.publisher(k.sensors(r), express=True) for r in range(self.n)]
+        self.pub_truth = [node.publisher(k.truth(r)) for r in range(self.n)]
+        self.pub_hello = node.publisher(k.hello("world"))
+        self.pub_stop = node.publisher(k.stop())
+        self.pub_progress = node.publisher(k.progress())
+        self.truth = np.full((3, self.n, self.total_ticks), np.nan)
+        node.subscribe(k.cmd("*"), "cmd")
+        node.subscribe(k.supervisor_done(), "sdone")
+        node.subscribe(f"{k.root}/clock/ready/**", "ready")
+        node.watch_alive(f"{k.root}/alive/**")
+        node.declare_alive(k.alive("world"))
+
+    # ------------------------------------------------------------------ join
+
+    def join(self) -> None:
+        """Say hello until the supervisor and every robot answered, or fail on timeout."""
+        deadline = Deadline(self.cfg.clock.startup_timeout_s)
+        hello = Hello(role="world", robots=self.n)
+        next_hello = 0.0
+        while not (self.supervisor_ready and len(self.pending_join) == self.n):
+            if deadline.expired():
+                missing = sorted(set(range(self.n)) - self.pending_join)
+                who = (["supervisor"] if not self.supervisor_ready else []) + [
+                    f"agent {r}" for r in missing]
+                raise StartupError(f"not joined within {self.cfg.clock.startup_timeout_s} s: "
+                                   + ", ".join(who))
+            now = time.monotonic()
+            if now >= next_hello:
+                put(self.pub_hello, "", hello)
+                next_hello = now + self.cfg.clock.hello_period_s
+            item = self.node.next(min(self.cfg.clock.hello_period_s, deadline.left()))
+            if item is not None:
+                self._handle(item, None)
+        self._admit()
+
+    def _admit(self) -> None:
+        for r in sorted(self.pending_join):
+            self.live.add(r)
+            self.ever_joined.add(r)
+            self.joined.append({"robot": r, "tick": self.tick})
+        self.pending_join.clear()
+
+    # ------------------------------------------------------------------ ticks
+
+    def _handle(self, item: Inbound, waiting: dict[str, Any] | None) -> None:
+        """Route one inbound sample; ``waiting`` collects this tick's barrier messages."""
+        if item.topic == "cmd":
+            msg = self.codec.decode(WheelCmd, item.payload, self.keys.robot_of(item.key))
+            if (isinstance(msg, WheelCmd) and waiting is not None and msg.tick == self.tick
+                    and msg.robot in self.live):
+                waiting["cmd"][msg.robot] = msg
+        elif item.topic == "sdone":
+            msg = self.codec.decode(SupervisorDone, item.payload)
+            if isinstance(msg, SupervisorDone) and waiting is not None and msg.tick == self.tick:
+                waiting["sdone"] = msg
+        elif item.topic == "ready":
+            msg = self.codec.decode(Ready, item.payload)
+            if isinstance(msg, Ready):
+                if msg.role == "supervisor":
+                    self.supervisor_ready = True
+                elif msg.id not in self.live:
+                    self.pending_join.add(msg.id)
+        elif item.topic == "alive":
+            self._liveliness(item)
+
+    def _liveliness(self, item: Inbound) -> None:
+        parts = item.key.split("/")
+        if len(parts) < 2:
+            return
+        role, ident = parts[-2], parts[-1]
+        if role == "agent" and ident.isdigit() and not item.alive:
+            r = int(ident)
+            self.pending_join.discard(r)
+            if r in self.live:
+                self.live.discard(r)
+                self.sim.disable(r)
+                self.lost.append({"robot": r, "tick": self.tick})
+                log.warning("robot %d lost at tick %d", r, self.tick)
+        elif role == "supervisor":
+            self.supervisor_alive = item.alive
+
+    def step_tick(self) -> None:
+        """Run one full tick of the barrier."""
+        t = self.tick
+        readings = self.sim.sense(t)
+        live = sorted(self.live)
+        put(self.pub_tick, self.keys.tick(), TickStart(tick=t, live=live), self.counters)
+        truth_due = t % self.cfg.world.truth_period_ticks == 0
+        for r in live:  # dead or not-yet-joined robots stay NaN in the trajectories
+            pose = self.sim.true_pose(r)
+            self.truth[:, r, t] = pose
+            if truth_due:
+                put(self.pub_truth[r], "", Truth(tick=t, robot=r, x=pose[0], y=pose[1],
+                                                 theta=pose[2]))
+        oracle = self.cfg.run.localisation == "truth"
+        for r in live:
+            rd = readings[r]
+            gps = None if rd.gps is None else [float(rd.gps[0]), float(rd.gps[1])]
+            pose = self.sim.true_pose(r) if oracle else None
+            msg = Sensors(tick=t, robot=r, enc_l=float(rd.enc_l), enc_r=float(rd.enc_r),
+                          compass=float(rd.compass), ir=[float(v) for v in rd.ir],
+                          n_down=self.n_down[r], gps=gps,
+                          truth=None if pose is None else [float(v) for v in pose])
+            put(self.pub_sensors[r], self.keys.sensors(r), msg, self.counters)
+        waiting: dict[str, Any] = {"cmd": {}, "sdone": None}
+        stall = Deadline(self.cfg.clock.message_timeout_s)
+        while waiting["sdone"] is None or any(r not in waiting["cmd"] for r in self.live):
+            item = self.node.next(1.0)
+            if item is not None:
+                self._handle(item, waiting)
+            elif stall.expired():
+                missing = [r for r in self.live if r not in waiting["cmd"]]
+                log.warning("tick %d: still waiting for robots %s, supervisor done=%s",
+                            t, missing, waiting["sdone"] is not None)
+                stall = Deadline(self.cfg.clock.message_timeout_s)
+            if not self.supervisor_alive and waiting["sdone"] is None:
+                raise SupervisorLostError(f"supervisor lost at tick {t}")
+        for r in sorted(waiting["cmd"]):
+            cmd = waiting["cmd"][r]
+            self.sim.set_wheels(r, cmd.left, cmd.right)
+        sdone: SupervisorDone = waiting["sdone"]
+        self.n_down = list(sdone.n_down)
+        self.hotspots = sdone.hotspots
+        self.sim.step()
+        self.tick = t + 1
+        if sdone.stop:
+            self.stop_reason = sdone.stop
+        elif self.tick >= self.total_ticks:
+            self.stop_reason = "time_limit"
+        if self.pending_join:
+            self._admit()
+
+    def run(self, on_tick: Callable[[int], None] | None = None) -> str:
+        """Join, then tick until a stop condition; returns the stop reason."""
+        self.join()
+        t0 = time.monotonic()
+        next_progress = 0.0
+        realtime = self.cfg.clock.mode == "realtime"
+        pace = self.cfg.clock.period_s / self.cfg.clock.realtime_factor
+        while not self.stop_reason:
+            self.step_tick()
+            now = time.monotonic()
+            if now >= next_progress:
+                put(self.pub_progress, "", Progress(tick=self.tick, total=self.total_ticks,
+                                                    live=len(self.live),
+                                                    hotspots=self.hotspots))
+                next_progress = now + 0.25
+            if on_tick is not None:
+                on_tick(self.tick)
+            if realtime:
+                delay = t0 + self.tick * pace - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)  # pacing to the wall clock is the point of realtime mode
+        return self.stop_reason
+
+    def announce_stop(self, reason: str) -> None:
+        """Tell every process the run is over (repeated: late or slow readers still hear it)."""
+        self.stop_reason = reason
+        put(self.pub_stop, "", Stop(tick=self.tick, reason=reason))  # type: ignore[arg-type]
+
+    def save(self, out: Path, wall_time_s: float) -> None:
+        """Write true trajectories and the world's facts of the run."""
+        ticks = self.tick
+        np.savez_compressed(out / "trajectories_true.npz.tmp.npz",
+                            ticks=np.arange(ticks), x=self.truth[0, :, :ticks],
+                            y=self.truth[1, :, :ticks], theta=self.truth[2, :, :ticks])
+        (out / "trajectories_true.npz.tmp.npz").replace(out / "trajectories_true.npz")
+        obstacles = getattr(self.sim, "obstacles", [])
+        write_stats(out / "proc" / "world.json", {
+            "role": "world", "ticks": ticks, "sim_time_s": ticks * self.cfg.clock.period_s,
+            "stop_reason": self.stop_reason, "robots_lost": self.lost, "robots_joined":
+            self.joined, "wall_time_s": wall_time_s, "hotspots": self.hotspots,
+            "obstacles": [list(o) for o in obstacles], **self.counters.as_dict(),
+            "invalid": self.codec.invalid,
+        })
+
+
+class SupervisorLostError(RuntimeError):
+    """The supervisor's liveliness token vanished mid-run."""
+
+
+def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
+         sim_factory: Callable[[Config], Sim] | None = None) -> int:
+    """Run the world for one mission; returns a process exit code."""
+    out = run_dir(cfg)
+    if sim_factory is None:
+        from world.sim import WorldSim
+
+        def sim_factory(c: Config) -> Sim:
+            return WorldSim(c, c.run.seed)
+
+    sim = sim_factory(cfg)
+    t0 = time.monotonic()
+    with Node(make_config(cfg.transport, listen, connect)) as node:
+        proc = WorldProcess(cfg, node, sim)
+        code = 0
+        try:
+            reason = proc.run()
+            proc.announce_stop(reason)
+        except KeyboardInterrupt:
+            proc.announce_stop("interrupted")
+            code = 130
+        except StartupError as exc:
+            log.error("%s", exc)
+            proc.announce_stop("interrupted")
+            code = 3
+        except SupervisorLostError as exc:
+            log.error("%s", exc)
+            proc.announce_stop("interrupted")
+            code = 4
+        finally:
+            proc.save(out, time.monotonic() - t0)
+            # Others also stop when this process's liveliness token goes; a short linger
+            # lets STOP itself be flushed first.
+            node.next(0.05)
+    return code
