@@ -17,7 +17,7 @@ from rant.config import Config
 
 # Rejection sampling of blob centres gives up after this many draws (the defaults need
 # a handful); reaching it means the config asks for an impossible layout.
-_MAX_PLACEMENT_DRAWS = 100_000
+_MAX_PLACEMENT_DRAWS = 10_000
 
 
 @dataclass(frozen=True)
@@ -54,9 +54,13 @@ class Grid:
         return c, c.copy()
 
     def disc(self, x: float, y: float, r: float) -> np.ndarray:
-        """Boolean (n, n) mask of cells whose centre lies within ``r`` m of (x, y)."""
+        """Boolean (n, n) mask of cells whose centre lies within ``r`` m of (x, y).
+
+        A nanometre of slack keeps centres exactly on the circle inside despite rounding.
+        """
         cx, cy = self.center_axes()
-        return (cx[None, :] - x) ** 2 + (cy[:, None] - y) ** 2 <= r * r
+        d2 = (cx[None, :] - x) ** 2 + (cy[:, None] - y) ** 2
+        return d2 <= (r + 1e-9) ** 2
 
 
 def gradient(A: np.ndarray, i: int, j: int, cell_m: float) -> tuple[float, float]:

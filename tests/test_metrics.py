@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rant import metrics as M
+from rant import metrics as mt
 
 CELLS = 2500
 
@@ -40,7 +40,7 @@ def test_paper_tables(name: str, tp: int, covered: int, cov: float, rec: float, 
     """The paper's printed values follow from the counts with our definitions."""
     visited, blob = _maps(180, tp, covered)
     labels = np.where(blob, 1, 0)
-    out = M.coverage_metrics(visited, blob, visited.astype(int), np.zeros_like(blob), labels)
+    out = mt.coverage_metrics(visited, blob, visited.astype(int), np.zeros_like(blob), labels)
     assert out["blob_cells"] == 180
     assert out["blob_cells_covered"] == tp
     assert out["covered_cells"] == covered
@@ -55,43 +55,43 @@ def test_paper_tables(name: str, tp: int, covered: int, cov: float, rec: float, 
 def test_table_ii_exact() -> None:
     """Table II Coord. ON, to the issue's three decimals, and its confusion counts."""
     visited, blob = _maps(180, 118, 452)
-    tp, fp, fn, tn = M.confusion(visited, blob)
+    tp, fp, fn, tn = mt.confusion(visited, blob)
     assert (tp, fp, fn, tn) == (118, 334, 62, 1986)
-    rec, prec = M.blob_recall(tp, 180), M.precision(tp, 452)
+    rec, prec = mt.blob_recall(tp, 180), mt.precision(tp, 452)
     assert rec == pytest.approx(0.656, abs=5e-4)
     assert prec == pytest.approx(0.261, abs=5e-4)
-    assert M.f1(prec, rec) == pytest.approx(0.373, abs=5e-4)
-    assert M.accuracy(tp, tn, CELLS) == pytest.approx(0.842, abs=5e-4)
+    assert mt.f1(prec, rec) == pytest.approx(0.373, abs=5e-4)
+    assert mt.accuracy(tp, tn, CELLS) == pytest.approx(0.842, abs=5e-4)
 
 
 def test_undefined_metrics_are_none() -> None:
     """No visits: precision, F1, redundancy and entropy are undefined, recall is 0."""
     visited, blob = _maps(180, 0, 0)
-    out = M.coverage_metrics(visited, blob, np.zeros((50, 50), int), np.zeros_like(blob),
+    out = mt.coverage_metrics(visited, blob, np.zeros((50, 50), int), np.zeros_like(blob),
                              blob.astype(int))
     assert out["blob_recall"] == 0.0
     assert out["precision"] is None and out["f1"] is None
     assert out["redundancy"] is None and out["visit_entropy"] is None
     assert out["accuracy"] == pytest.approx((CELLS - 180) / CELLS)
     assert out["samples"] == 0
-    assert M.f1(0.0, 0.0) == 0.0
+    assert mt.f1(0.0, 0.0) == 0.0
 
 
 def test_redundancy_entropy_blocked() -> None:
     """Redundancy = 1 - unique/samples; entropy normalised to [0, 1]; blocked fraction."""
-    assert M.redundancy(covered_cells=40, samples=100) == pytest.approx(0.6)
-    assert M.redundancy(covered_cells=10, samples=10) == 0.0
+    assert mt.redundancy(covered_cells=40, samples=100) == pytest.approx(0.6)
+    assert mt.redundancy(covered_cells=10, samples=10) == 0.0
     uniform = np.ones((50, 50))
-    assert M.visit_entropy(uniform) == pytest.approx(1.0)
+    assert mt.visit_entropy(uniform) == pytest.approx(1.0)
     one = np.zeros((50, 50))
     one[3, 4] = 17
-    assert M.visit_entropy(one) == pytest.approx(0.0)
+    assert mt.visit_entropy(one) == pytest.approx(0.0)
     two = np.zeros((50, 50))
     two[0, 0] = two[0, 1] = 5
-    assert M.visit_entropy(two) == pytest.approx(math.log(2) / math.log(2500))
+    assert mt.visit_entropy(two) == pytest.approx(math.log(2) / math.log(2500))
     b = np.zeros((50, 50), dtype=bool)
     b[:5, :10] = True
-    assert M.blocked_fraction(b) == pytest.approx(50 / 2500)
+    assert mt.blocked_fraction(b) == pytest.approx(50 / 2500)
 
 
 def test_blobs_detected_counts_distinct_blobs() -> None:
@@ -104,14 +104,14 @@ def test_blobs_detected_counts_distinct_blobs() -> None:
     v[0:3, 0:2] = True
     v[21, 21] = True
     v[40, 40] = True  # background
-    assert M.blobs_detected(v, labels) == 2
+    assert mt.blobs_detected(v, labels) == 2
 
 
 def test_coverage_mask_encoding() -> None:
     """-1 visited background, 1 hotspot, 2 covered hotspot, 0 other."""
     v = np.array([[True, True], [False, False]])
     b = np.array([[True, False], [True, False]])
-    assert M.coverage_mask(v, b).tolist() == [[2, -1], [1, 0]]
+    assert mt.coverage_mask(v, b).tolist() == [[2, -1], [1, 0]]
 
 
 def test_localisation_matched_by_tick() -> None:
@@ -123,10 +123,10 @@ def test_localisation_matched_by_tick() -> None:
     tick = np.array([10, 20, 30, 10, 20, 15])  # r1 dead at 20; tick 15 has no truth
     ex = np.array([1.3, 2.0, 3.0, 0.0, 5.0, 9.0])
     ey = np.array([0.0, 0.4, 0.0, 0.0, 0.0, 9.0])
-    err = M.match_errors(robot, tick, ex, ey, ticks, tx, ty)
+    err = mt.match_errors(robot, tick, ex, ey, ticks, tx, ty)
     assert err[0] == pytest.approx([0.3, 0.4, 0.0])
     assert err[1] == pytest.approx([0.0])
-    loc = M.localisation_errors(err)
+    loc = mt.localisation_errors(err)
     assert loc["mae_m"] == pytest.approx(0.7 / 4)
     assert loc["rmse_m"] == pytest.approx(math.sqrt(0.25 / 4))
     assert loc["max_m"] == pytest.approx(0.4)
@@ -136,6 +136,6 @@ def test_localisation_matched_by_tick() -> None:
 
 def test_localisation_none_is_null() -> None:
     """No telemetry at all (localisation 'none'): every value null, no robots listed."""
-    loc = M.localisation_errors({})
+    loc = mt.localisation_errors({})
     assert loc["mae_m"] is None and loc["rmse_m"] is None and loc["max_m"] is None
     assert loc["per_robot"] == {}
