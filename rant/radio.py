@@ -29,8 +29,11 @@ class Counters:
     digest: hashlib._Hash = field(default_factory=lambda: hashlib.blake2b(digest_size=16))
 
     def record(self, key: str, payload: bytes) -> None:
-        """Fold one published payload into the process's message digest."""
-        self.digest.update(key.encode())
+        """Fold one published payload into the process's message digest.
+
+        The ``rant/<run_id>/`` prefix is left out so runs with different ids compare.
+        """
+        self.digest.update(key.split("/", 2)[-1].encode())
         self.digest.update(len(payload).to_bytes(4, "little"))
         self.digest.update(payload)
 

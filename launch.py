@@ -1,0 +1,8 @@
+"""Run one RANT mission: ``python launch.py --robots 5 --weather rain``."""
+
+import sys
+
+from rant.launcher import main
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,328 @@
+"""``launch.py``: start a mission's processes, watch them, stop them, write ``results.json``.
+
+World, supervisor and N agents each run as their own OS process in their own process
+group. The launcher shows progress from the world's PROGRESS messages, stops every child
+on completion, Ctrl-C or SIGTERM (world first, so everyone writes outputs; then a kill of
+each group so no orphan survives), and always writes ``results.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+import types
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from rant.cli import load_or_exit
+from rant.config import Config
+from rant.inprocess import Topology
+from rant.results import assemble_results, print_summary, write_json_atomic
+from rant.transport import free_tcp_endpoint
+
+STOP_GRACE_S = 15.0  # s (wall): how long children get to write outputs after STOP
+
+
+class LaunchError(RuntimeError):
+    """A child process failed to start or the run could not be set up."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The launcher's flags; every value maps onto a config key."""
+    p = argparse.ArgumentParser(prog="launch.py", description="Run one RANT mission.")
+    p.add_argument("--robots", type=int, help="team size N (run.robots)")
+    p.add_argument("--weather", choices=["clear", "fog", "rain"], help="run.weather")
+    p.add_argument("--seed", type=int, help="run seed (run.seed)")
+    p.add_argument("--duration", type=float, metavar="SIM_SECONDS",
+                   help="time limit in simulated seconds (run.duration_s)")
+    p.add_argument("--out", metavar="DIR", help="run folder (default runs/<run_id>/)")
+    p.add_argument("--run-id", help="key prefix rant/<run_id>/ (default: generated)")
+    p.add_argument("--listen", metavar="ENDPOINT",
+                   help="world's Zenoh listen endpoint (default tcp/127.0.0.1:<free>)")
+    p.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
+                   help="extra endpoint every process connects to (e.g. a zenohd router)")
+    p.add_argument("--config", metavar="FILE", help="TOML file laid over the defaults")
+    p.add_argument("--zenoh-config", metavar="FILE", help="json5 Zenoh config for every process")
+    p.add_argument("--radio-loss", type=float, metavar="P",
+                   help="radio drop probability for the chosen weather, in [0, 1)")
+    p.add_argument("--clock", choices=["lockstep", "realtime"], help="clock.mode")
+    p.add_argument("--localisation", choices=["pf", "none", "odometry", "gps", "truth"],
+                   help="run.localisation (truth = oracle upper bound)")
+    p.add_argument("--coordination", choices=["on", "off"], help="run.coordination")
+    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                   help="override any parameter, e.g. --set agent.pf.alpha=0.95")
+    p.add_argument("--no-agents", action="store_true",
+                   help="start only world and supervisor; agents join with python -m agent")
+    p.add_argument("--plots", action="store_true", help="write PNG figures into the run folder")
+    p.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the run")
+    p.add_argument("--viewer", action="store_true", help="open the rerun viewer afterwards")
+    p.add_argument("--quiet", action="store_true", help="no progress line, no summary")
+    return p
+
+
+def overrides_from(args: argparse.Namespace) -> list[str]:
+    """Config overrides implied by the launcher flags (then ``--set`` ones)."""
+    out: list[str] = []
+    if args.robots is not None:
+        out.append(f"run.robots={args.robots}")
+    if args.weather:
+        out.append(f'run.weather="{args.weather}"')
+    if args.seed is not None:
+        out.append(f"run.seed={args.seed}")
+    if args.duration is not None:
+        out.append(f"run.duration_s={args.duration}")
+    if args.out:
+        out.append(f'run.out="{args.out}"')
+    if args.run_id:
+        out.append(f'run.run_id="{args.run_id}"')
+    if args.clock:
+        out.append(f'clock.mode="{args.clock}"')
+    if args.localisation:
+        out.append(f'run.localisation="{args.localisation}"')
+    if args.coordination:
+        out.append(f"run.coordination={'true' if args.coordination == 'on' else 'false'}")
+    if args.zenoh_config:
+        out.append(f'transport.zenoh_config="{Path(args.zenoh_config).resolve()}"')
+    return [*out, *args.set]
+
+
+def resolve(cfg: Config, radio_loss: float | None = None) -> Config:
+    """Fill run id and run folder, and apply a radio-loss override to the chosen weather."""
+    from rant.config import with_overrides
+
+    extra = []
+    if not cfg.run.run_id:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        extra.append(f'run.run_id="{stamp}-s{cfg.run.seed}-p{os.getpid()}"')
+    run_id = cfg.run.run_id or extra[0].split('"')[1]
+    if not cfg.run.out:
+        extra.append(f'run.out="{Path("runs") / run_id}"')
+    if radio_loss is not None:
+        extra.append(f"weather.{cfg.run.weather}.radio_loss={radio_loss}")
+    cfg = with_overrides(cfg, extra) if extra else cfg
+    out = Path(cfg.run.out).resolve()
+    return with_overrides(cfg, [f'run.out="{out}"'])
+
+
+@dataclass
+class Child:
+    """One spawned process."""
+
+    name: str
+    proc: subprocess.Popen[bytes]
+    log: Path
+
+    def alive(self) -> bool:
+        """True while the process runs."""
+        return self.proc.poll() is None
+
+    def signal_group(self, sig: int) -> None:
+        """Send ``sig`` to the child's whole process group."""
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.proc.pid, sig)
+
+
+@dataclass
+class Mission:
+    """The children of one run and how to stop them."""
+
+    cfg: Config
+    out: Path
+    children: list[Child] = field(default_factory=list)
+
+    def spawn(self, name: str, module: str, extra: Sequence[str]) -> Child:
+        """Start ``python -m module`` in its own session, output to logs/<name>.log."""
+        logs = self.out / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        log = logs / f"{name}.log"
+        with open(log, "wb") as fh:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", module, "--config", str(self.out / "config.toml"),
+                 *extra], stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True, env={**os.environ, "RUST_LOG": "error"})
+        child = Child(name, proc, log)
+        self.children.append(child)
+        return child
+
+    def get(self, name: str) -> Child | None:
+        """The child called ``name``."""
+        return next((c for c in self.children if c.name == name), None)
+
+    def stop_all(self, grace: float = STOP_GRACE_S) -> None:
+        """World first (it announces STOP), then every group; kill what is left."""
+        world = self.get("world")
+        if world is not None and world.alive():
+            world.signal_group(signal.SIGTERM)
+        end = time.monotonic() + grace
+        for c in self.children:
+            c_left = max(0.0, end - time.monotonic())
+            try:
+                c.proc.wait(timeout=c_left)
+            except subprocess.TimeoutExpired:
+                c.signal_group(signal.SIGTERM)
+        for c in self.children:
+            try:
+                c.proc.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                c.signal_group(signal.SIGKILL)
+                c.proc.wait()
+        for c in self.children:  # any grandchild left in a group dies with it
+            c.signal_group(signal.SIGKILL)
+
+
+class Progress:
+    """A progress line on stderr: in place on a terminal, every few seconds otherwise."""
+
+    def __init__(self, stream: TextIO, quiet: bool) -> None:
+        self.stream = stream
+        self.quiet = quiet
+        self.tty = stream.isatty()
+        self.last = 0.0
+        self.t0 = time.monotonic()
+
+    def show(self, tick: int, total: int, live: int, hotspots: int, period: float) -> None:
+        """Report the world's latest progress."""
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if not self.tty and now - self.last < 5.0:
+            return
+        self.last = now
+        wall = now - self.t0
+        sim = tick * period
+        rtf = sim / wall if wall > 0 else 0.0
+        eta = (total - tick) * period / rtf if rtf > 0 else float("nan")
+        line = (f"tick {tick}/{total}  sim {sim:6.1f} s  {rtf:5.1f}x real time  "
+                f"robots {live}  hotspots {hotspots}  eta {eta:5.0f} s")
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        self.stream.flush()
+
+    def end(self) -> None:
+        """Finish the in-place line."""
+        if self.tty and not self.quiet:
+            self.stream.write("\n")
+
+
+def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) -> None:
+    """Wait for the world to finish, showing progress; raise if a core child dies badly."""
+    from rant.keys import Keys
+    from rant.lifecycle import run_id
+    from rant.messages import Codec
+    from rant.messages import Progress as ProgressMsg
+    from rant.transport import Node, make_config
+
+    keys = Keys(run_id(cfg))
+    codec = Codec(cfg.run.robots)
+    with Node(make_config(cfg.transport, [], [topo.world])) as node:
+        node.subscribe(keys.progress(), "progress")
+        world = mission.get("world")
+        supervisor = mission.get("supervisor")
+        assert world is not None and supervisor is not None
+        started = False
+        while world.alive():
+            item = node.next(0.2)
+            if item is not None:
+                msg = codec.decode(ProgressMsg, item.payload)
+                if isinstance(msg, ProgressMsg):
+                    started = True
+                    progress.show(msg.tick, msg.total, msg.live, msg.hotspots,
+                                  cfg.clock.period_s)
+            if not started:
+                for c in mission.children:
+                    code = c.proc.poll()
+                    if code not in (None, 0):
+                        raise LaunchError(
+                            f"{c.name} failed to start (exit code {code}); see {c.log}")
+            if supervisor.proc.poll() not in (None, 0):
+                raise LaunchError(f"supervisor died (exit code {supervisor.proc.returncode});"
+                                  f" see {supervisor.log}")
+        code = world.proc.returncode
+        if code not in (0, 130):
+            raise LaunchError(f"world exited with code {code}; see {world.log}")
+
+
+def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
+                world_listen: str | None = None, connect: Sequence[str] = (),
+                stream: TextIO | None = None) -> dict[str, Any]:
+    """Run one mission as separate OS processes; returns the results dict (also on disk).
+
+    ``cfg`` must be resolved (:func:`resolve`). Raises :class:`LaunchError` if a child
+    fails to start; ``KeyboardInterrupt`` is handled: children stopped, results written.
+    """
+    stream = stream or sys.stderr
+    out = Path(cfg.run.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(cfg.to_toml())
+    topo = Topology(world_listen or free_tcp_endpoint(), free_tcp_endpoint())
+    mission = Mission(cfg, out)
+    extra_connect = [a for c in connect for a in ("--connect", c)]
+    t0 = time.monotonic()
+    interrupted = False
+    error: str | None = None
+    progress = Progress(stream, quiet)
+    try:
+        mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
+        mission.spawn("supervisor", "supervisor",
+                      ["--listen", topo.supervisor, "--connect", topo.world, *extra_connect])
+        agent_flags = ["--connect", topo.world, "--connect", topo.supervisor, *extra_connect]
+        if no_agents:
+            stream.write("world and supervisor are up; start each agent K with:\n"
+                         f"  python -m agent --robot-id K --run-id {cfg.run.run_id} "
+                         f"--set run.robots={cfg.run.robots} {' '.join(agent_flags)}\n")
+        else:
+            for r in range(cfg.run.robots):
+                mission.spawn(f"agent-{r}", "agent", ["--robot-id", str(r), *agent_flags])
+        _watch(mission, cfg, topo, progress)
+    except KeyboardInterrupt:
+        interrupted = True
+    except LaunchError as exc:
+        error = str(exc)
+    finally:
+        progress.end()
+        mission.stop_all()
+    wall = time.monotonic() - t0
+    results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error)
+    write_json_atomic(out / "results.json", results)
+    if error is not None:
+        raise LaunchError(error)
+    if not quiet:
+        print_summary(results, out, stream)
+    return results
+
+
+def _interrupt_on_sigterm() -> None:
+    def handler(signum: int, frame: types.FrameType | None) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry of ``launch.py``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.radio_loss is not None and not 0.0 <= args.radio_loss < 1.0:
+        parser.error(f"--radio-loss must be in [0, 1), got {args.radio_loss}")
+    if args.robots is not None and args.robots < 1:
+        parser.error(f"--robots must be at least 1, got {args.robots}")
+    cfg = resolve(load_or_exit(args.config, overrides_from(args), parser.prog), args.radio_loss)
+    _interrupt_on_sigterm()
+    try:
+        results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
+                              world_listen=args.listen, connect=args.connect)
+    except LaunchError as exc:
+        print(f"launch.py: error: {exc}", file=sys.stderr)
+        return 1
+    out = Path(cfg.run.out)
+    if args.plots or args.rrd or args.viewer:
+        from rant.outputs import write_extras
+
+        write_extras(out, plots=args.plots, rrd=args.rrd, viewer=args.viewer)
+    return 130 if results.get("stop_reason") == "interrupted" else 0

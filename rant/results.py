@@ -1,0 +1,133 @@
+"""``results.json`` of a run: the facts every process wrote, plus the evaluator's metrics.
+
+Assembled by the launcher after its children exit, from the run folder alone, so it is
+written on every ending (completed, interrupted, failed). Keys are stable for tools.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Any, TextIO
+
+from rant.config import Config
+
+log = logging.getLogger("rant.results")
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON via a temporary file and rename, so readers never see half a file."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, allow_nan=False))
+    tmp.replace(path)
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+
+
+def _clean(obj: Any) -> Any:
+    """Replace NaN/inf by None so the JSON stays standard."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    return obj
+
+
+def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted: bool = False,
+                     error: str | None = None) -> dict[str, Any]:
+    """The run's results dict from the per-process stats files and the evaluator."""
+    proc = out / "proc"
+    world = _read(proc / "world.json")
+    supervisor = _read(proc / "supervisor.json")
+    agents = {p.stem: _read(p) for p in sorted(proc.glob("agent-*.json"))}
+    everyone = {"world": world, "supervisor": supervisor, **agents}
+    stop_reason = world.get("stop_reason") or "interrupted"
+    if interrupted or error is not None:
+        stop_reason = "interrupted"
+    results: dict[str, Any] = {
+        "robots": cfg.run.robots,
+        "seed": cfg.run.seed,
+        "weather": cfg.run.weather,
+        "localisation_mode": cfg.run.localisation,
+        "coordination": cfg.run.coordination,
+        "clock": cfg.clock.mode,
+        "stop_reason": stop_reason,
+        "ticks": world.get("ticks", 0),
+        "sim_time_s": world.get("sim_time_s", 0.0),
+        "wall_time_s": wall_time_s,
+        "robots_lost": world.get("robots_lost", []),
+        "robots_joined": world.get("robots_joined", []),
+        "messages": {
+            "sent": sum(p.get("sent", 0) for p in everyone.values()),
+            "dropped": sum(p.get("dropped", 0) for p in everyone.values()),
+            "invalid": sum(p.get("invalid", 0) for p in everyone.values()),
+            "lost_in_transit": sum(p.get("lost_in_transit", 0) for p in everyone.values()),
+            "per_process": {name: {k: p.get(k) for k in
+                                   ("sent", "dropped", "invalid", "lost_in_transit", "digest")}
+                            for name, p in everyone.items() if p},
+        },
+        "hotspots_found": supervisor.get("hotspots", world.get("hotspots", 0)),
+        "time_to_stop_all_s": None,
+        "metrics": {},
+        "localisation": {},
+    }
+    if error is not None:
+        results["error"] = error
+    try:
+        from rant.evaluate import evaluate_run
+
+        results.update(evaluate_run(out))
+    except Exception as exc:  # results must be written whatever the evaluator thinks
+        log.warning("evaluation failed: %s", exc)
+        results["evaluation_error"] = f"{type(exc).__name__}: {exc}"
+    return _clean(results)
+
+
+def _fmt(v: Any, pct: bool = False) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{100 * v:.1f} %" if pct else f"{v:.3f}"
+    return str(v)
+
+
+def print_summary(results: dict[str, Any], out: Path, stream: TextIO) -> None:
+    """One screen of what the run did."""
+    m = results.get("metrics") or {}
+    loc = results.get("localisation") or {}
+    msg = results.get("messages") or {}
+    rows = [
+        ("robots / weather / seed",
+         f"{results['robots']} / {results['weather']} / {results['seed']}"),
+        ("stop reason", results["stop_reason"]),
+        ("time to STOP_ALL (s)", _fmt(results.get("time_to_stop_all_s"))),
+        ("hotspots found", _fmt(results.get("hotspots_found"))),
+        ("sim time / wall time (s)",
+         f"{results['sim_time_s']:.1f} / {results['wall_time_s']:.1f}"),
+        ("world coverage", _fmt(m.get("world_coverage"), True)),
+        ("blob recall", _fmt(m.get("blob_recall"), True)),
+        ("precision", _fmt(m.get("precision"), True)),
+        ("F1", _fmt(m.get("f1"))),
+        ("accuracy", _fmt(m.get("accuracy"), True)),
+        ("blobs detected", _fmt(m.get("blobs_detected"))),
+        ("redundancy", _fmt(m.get("redundancy"))),
+        ("samples", _fmt(m.get("samples"))),
+        ("localisation MAE / RMSE / max (m)",
+         f"{_fmt(loc.get('mae_m'))} / {_fmt(loc.get('rmse_m'))} / {_fmt(loc.get('max_m'))}"),
+        ("radio sent / dropped / invalid",
+         f"{msg.get('sent')} / {msg.get('dropped')} / {msg.get('invalid')}"),
+        ("robots lost", ", ".join(f"{x['robot']}@{x['tick']}"
+                                  for x in results.get("robots_lost", [])) or "none"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    stream.write("\n".join(f"  {k:<{width}}  {v}" for k, v in rows) + "\n")
+    stream.write(f"  results: {out / 'results.json'}\n")
