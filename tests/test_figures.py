@@ -18,7 +18,9 @@ def _assert_png(path: Path, min_px: int = 300) -> None:
     rgb = img[..., :3]
     assert rgb.std() > 0.02, f"{path.name} looks blank"
     # more than a handful of distinct colours: something was drawn, not just axes
-    assert np.unique((rgb * 255).astype(np.uint8).reshape(-1, 3), axis=0).shape[0] > 20
+    q = (rgb * 255).astype(np.uint32)
+    packed = (q[..., 0] << 16) | (q[..., 1] << 8) | q[..., 2]
+    assert np.unique(packed).size > 20
 
 
 def test_run_figures_are_written_and_not_blank(tmp_path: Path) -> None:
