@@ -40,6 +40,23 @@ class _TelemetryLog:
         self.rows.append((m.robot, m.tick, m.x, m.y, m.theta, MODE_CODE[m.mode], m.neff))
         self.particles.append(list(m.particles))
 
+    def particle_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Snapshots with particles as robot, tick (M,) and px, py (M, K), NaN-padded.
+
+        TELEMETRY carries the particles flattened as x0, y0, x1, y1, ...
+        """
+        keep = [k for k, p in enumerate(self.particles) if len(p) >= 2]
+        width = max((len(self.particles[k]) // 2 for k in keep), default=0)
+        px = np.full((len(keep), width), np.nan)
+        py = np.full((len(keep), width), np.nan)
+        for row, k in enumerate(keep):
+            xy = np.asarray(self.particles[k][: 2 * (len(self.particles[k]) // 2)])
+            px[row, : xy.size // 2] = xy[0::2]
+            py[row, : xy.size // 2] = xy[1::2]
+        robot = np.array([self.rows[k][0] for k in keep], dtype=np.int64)
+        tick = np.array([self.rows[k][1] for k in keep], dtype=np.int64)
+        return robot, tick, px, py
+
 
 class Referee:
     """Holds the field and maps; turns radio-up messages into radio-down replies."""
@@ -166,7 +183,7 @@ class Referee:
                 "blob_centers_m": self.field.centres_m.tolist()}
 
     def save(self, run_dir: Path) -> None:
-        """Write maps.npz, telemetry.npz, particles.npz and hotspots.json into ``run_dir``."""
+        """Write maps.npz, telemetry.npz, particles.npz, hotspots.json (read by rant.rundata)."""
         run_dir = Path(run_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
         f, mp = self.field, self.maps
@@ -183,11 +200,7 @@ class Referee:
             x=np.array(cols[2], dtype=float), y=np.array(cols[3], dtype=float),
             theta=np.array(cols[4], dtype=float), mode=np.array(cols[5], dtype=np.int8),
             neff=np.array(cols[6], dtype=float), mode_names=np.array(MODES))
-        parts = self._telemetry.particles
-        offsets = np.cumsum([0] + [len(p) for p in parts]).astype(np.int64)
-        values = np.array([v for p in parts for v in p], dtype=np.float32)
-        np.savez_compressed(run_dir / "particles.npz", robot=np.array(cols[0], dtype=np.int64),
-                            tick=np.array(cols[1], dtype=np.int64), offsets=offsets,
-                            values=values)
+        robot, tick, px, py = self._telemetry.particle_arrays()
+        np.savez_compressed(run_dir / "particles.npz", robot=robot, tick=tick, px=px, py=py)
         (run_dir / "hotspots.json").write_text(json.dumps(self.hotspots_record(), indent=2)
                                                + "\n", encoding="utf-8")

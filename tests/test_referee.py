@@ -209,8 +209,10 @@ def test_save_and_evaluate(tmp_path: Path) -> None:
     with np.load(tmp_path / "maps.npz") as maps:
         assert np.array_equal(maps["mask"], blob_coverage_mask(tmp_path))
         assert set(np.unique(maps["mask"])) <= {-1, 0, 1, 2}
-    with np.load(tmp_path / "particles.npz") as p:
-        assert p["offsets"][-1] == p["values"].size == 90 * 6
+    with np.load(tmp_path / "particles.npz") as p, np.load(tmp_path / "telemetry.npz") as tel:
+        assert p["px"].shape == p["py"].shape == (90, 3)
+        assert p["robot"].tolist() == LIVE * 30
+        assert np.array_equal(p["px"][:, 0], tel["x"]) and np.array_equal(p["py"][:, 2], tel["y"])
 
 
 def test_evaluate_without_telemetry_gives_null_localisation(tmp_path: Path) -> None:
