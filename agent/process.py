@@ -67,6 +67,9 @@ class AgentProcess:
         self.stop: Stop | None = None
         self.world_alive = True
         self.ticks = 0
+        self.first_tick: int | None = None
+        self.handled = 0  # ticks handled, each exactly once and in order by construction
+        self.duplicate_ticks = 0
         self.down: dict[int, list[Any]] = defaultdict(list)
         self.pending_sensors: dict[int, Sensors] = {}
         self.pub_cmd = node.publisher(k.cmd(robot), express=True)
@@ -87,8 +90,11 @@ class AgentProcess:
         topic = item.topic
         if topic == "sensors":
             msg = self.codec.decode(Sensors, item.payload, self.robot)
-            if isinstance(msg, Sensors) and msg.tick >= self.ticks:
-                self.pending_sensors[msg.tick] = msg
+            if isinstance(msg, Sensors):
+                if msg.tick < self.ticks or msg.tick in self.pending_sensors:
+                    self.duplicate_ticks += 1  # the world never sends a tick twice
+                else:
+                    self.pending_sensors[msg.tick] = msg
         elif topic == "down":
             msg = self.codec.decode(RadioDown, item.payload, self.robot)
             if msg is not None and msg.tick >= self.ticks - 1:  # type: ignore[attr-defined]
@@ -155,6 +161,7 @@ class AgentProcess:
         put(self.pub_done, self.keys.agent_done(self.robot),
             AgentDone(tick=t, robot=self.robot, n_up=n_up), self.counters)
         self.ticks = t + 1
+        self.handled += 1
         return True
 
     def run(self) -> None:
@@ -165,12 +172,15 @@ class AgentProcess:
             return
         # A robot (re)joining a run in progress starts at the world's current tick.
         self.ticks = min(self.pending_sensors)
+        self.first_tick = self.ticks
         while self.step_tick():
             pass
 
     def stats(self) -> dict[str, object]:
         """The agent's facts of the run."""
         return {"role": "agent", "robot": self.robot, "ticks": self.ticks,
+                "first_tick": self.first_tick, "ticks_handled": self.handled,
+                "duplicate_ticks": self.duplicate_ticks,
                 **self.counters.as_dict(), "invalid": self.codec.invalid}
 
 

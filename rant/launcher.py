@@ -149,6 +149,7 @@ class Mission:
                 start_new_session=True, env={**os.environ, "RUST_LOG": "error"})
         child = Child(name, proc, log)
         self.children.append(child)
+        write_json_atomic(self.out / "pids.json", {c.name: c.proc.pid for c in self.children})
         return child
 
     def get(self, name: str) -> Child | None:
@@ -261,6 +262,8 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(cfg.to_toml())
     topo = Topology(world_listen or free_tcp_endpoint(), free_tcp_endpoint())
+    write_json_atomic(out / "endpoints.json", {"world": topo.world,
+                                               "supervisor": topo.supervisor})
     mission = Mission(cfg, out)
     extra_connect = [a for c in connect for a in ("--connect", c)]
     t0 = time.monotonic()

@@ -48,6 +48,30 @@ class Sim(Protocol):
     def disable(self, robot: int) -> None: ...
 
 
+class TickTiming:
+    """Wall time of each phase of every tick, for the benchmarks (not for control)."""
+
+    PHASES = ("sense", "publish", "barrier", "step")
+
+    def __init__(self) -> None:
+        self.samples: dict[str, list[float]] = {p: [] for p in self.PHASES}
+
+    def add(self, **phases: float) -> None:
+        """Record one tick's phase durations (seconds)."""
+        for name, value in phases.items():
+            self.samples[name].append(value)
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """Median, p99 and mean of each phase in milliseconds."""
+        out = {}
+        for name, vals in self.samples.items():
+            if vals:
+                a = np.asarray(vals) * 1e3
+                out[name] = {"median_ms": float(np.median(a)), "p99_ms":
+                             float(np.percentile(a, 99)), "mean_ms": float(a.mean())}
+        return out
+
+
 class StartupError(RuntimeError):
     """Not every process joined within the startup timeout."""
 
@@ -82,6 +106,7 @@ class WorldProcess:
         self.pub_hello = node.publisher(k.hello("world"))
         self.pub_stop = node.publisher(k.stop())
         self.pub_progress = node.publisher(k.progress())
+        self.timing = TickTiming()
         self.truth = np.full((3, self.n, self.total_ticks), np.nan)
         node.subscribe(k.cmd("*"), "cmd")
         node.subscribe(k.supervisor_done(), "sdone")
@@ -161,7 +186,9 @@ class WorldProcess:
     def step_tick(self) -> None:
         """Run one full tick of the barrier."""
         t = self.tick
+        c0 = time.perf_counter()
         readings = self.sim.sense(t)
+        c1 = time.perf_counter()
         live = sorted(self.live)
         put(self.pub_tick, self.keys.tick(), TickStart(tick=t, live=live), self.counters)
         truth_due = t % self.cfg.world.truth_period_ticks == 0
@@ -181,6 +208,7 @@ class WorldProcess:
                           n_down=self.n_down[r], gps=gps,
                           truth=None if pose is None else [float(v) for v in pose])
             put(self.pub_sensors[r], self.keys.sensors(r), msg, self.counters)
+        c2 = time.perf_counter()
         waiting: dict[str, Any] = {"cmd": {}, "sdone": None}
         stall = Deadline(self.cfg.clock.message_timeout_s)
         while waiting["sdone"] is None or any(r not in waiting["cmd"] for r in self.live):
@@ -194,6 +222,7 @@ class WorldProcess:
                 stall = Deadline(self.cfg.clock.message_timeout_s)
             if not self.supervisor_alive and waiting["sdone"] is None:
                 raise SupervisorLostError(f"supervisor lost at tick {t}")
+        c3 = time.perf_counter()
         for r in sorted(waiting["cmd"]):
             cmd = waiting["cmd"][r]
             self.sim.set_wheels(r, cmd.left, cmd.right)
@@ -201,6 +230,8 @@ class WorldProcess:
         self.n_down = list(sdone.n_down)
         self.hotspots = sdone.hotspots
         self.sim.step()
+        c4 = time.perf_counter()
+        self.timing.add(sense=c1 - c0, publish=c2 - c1, barrier=c3 - c2, step=c4 - c3)
         self.tick = t + 1
         if sdone.stop:
             self.stop_reason = sdone.stop
@@ -250,7 +281,7 @@ class WorldProcess:
             "stop_reason": self.stop_reason, "robots_lost": self.lost, "robots_joined":
             self.joined, "wall_time_s": wall_time_s, "hotspots": self.hotspots,
             "obstacles": [list(o) for o in obstacles], **self.counters.as_dict(),
-            "invalid": self.codec.invalid,
+            "invalid": self.codec.invalid, "timing": self.timing.summary(),
         })
 
 

@@ -1,0 +1,93 @@
+"""Helpers for tests of the real multi-process runtime: start launch.py, watch a run."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from rant.config import load_config
+from rant.keys import Keys
+from rant.messages import Codec, Progress
+from rant.transport import Deadline, Node, free_tcp_endpoint, make_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class Observer:
+    """A test peer every process of a run connects to: sees progress and liveliness."""
+
+    def __init__(self, run_id: str, robots: int) -> None:
+        self.endpoint = free_tcp_endpoint()
+        self.keys = Keys(run_id)
+        self.codec = Codec(robots)
+        cfg = load_config()
+        self.node = Node(make_config(cfg.transport, [self.endpoint], []))
+        self.node.subscribe(self.keys.progress(), "progress")
+        self.node.watch_alive(f"{self.keys.root}/alive/**")
+        self.tick = -1
+        self.alive: set[str] = set()
+
+    def close(self) -> None:
+        self.node.close()
+
+    def wait_tick(self, tick: int, timeout: float) -> int:
+        """Block until the world reports progress at or beyond ``tick``."""
+        deadline = Deadline(timeout)
+        while self.tick < tick:
+            item = self.node.next(deadline.left())
+            if item is None:
+                raise TimeoutError(f"no progress to tick {tick} within {timeout} s "
+                                   f"(last {self.tick})")
+            if item.topic == "progress":
+                msg = self.codec.decode(Progress, item.payload)
+                if isinstance(msg, Progress):
+                    self.tick = max(self.tick, msg.tick)
+        return self.tick
+
+
+def launch(out: Path, *args: str, connect: str | None = None) -> subprocess.Popen[bytes]:
+    """Start ``launch.py`` in its own process group with output in ``out/launch.log``."""
+    out.mkdir(parents=True, exist_ok=True)
+    extra = ["--connect", connect] if connect else []
+    log = open(out / "launch.log", "wb")  # noqa: SIM115 - closed by the OS with the child
+    return subprocess.Popen([sys.executable, str(ROOT / "launch.py"), "--out", str(out),
+                             "--quiet", *extra, *args], stdout=log, stderr=subprocess.STDOUT,
+                            cwd=ROOT, start_new_session=True)
+
+
+def finish(proc: subprocess.Popen[bytes], timeout: float) -> int:
+    """Wait for the launcher; kill its group and fail if it overruns."""
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise
+
+
+def results(out: Path) -> dict[str, Any]:
+    """The run's results.json."""
+    return json.loads((out / "results.json").read_text())
+
+
+def pids(out: Path) -> dict[str, int]:
+    """Child pids the launcher recorded."""
+    return json.loads((out / "pids.json").read_text())
+
+
+def pid_alive(pid: int) -> bool:
+    """True if a process with ``pid`` exists (zombies of a dead parent are reaped by init)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False

@@ -1,0 +1,99 @@
+"""The real runtime: world, supervisor and agents as separate OS processes over Zenoh."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from runtime_helpers import Observer, finish, launch, pid_alive, pids, results
+
+from rant.config import load_config
+from rant.launcher import resolve, run_mission
+
+pytestmark = pytest.mark.slow
+
+
+def _cfg(tmp: Path, *extra: str):
+    return resolve(load_config(overrides=[f'run.out="{tmp}"', *extra]))
+
+
+def test_five_agent_processes_see_every_tick_once_in_order(tmp_path: Path) -> None:
+    cfg = _cfg(tmp_path, "run.robots=5", "run.duration_s=32.0", 'run.weather="rain"')
+    res = run_mission(cfg, quiet=True)
+    assert res["ticks"] == 1000 and res["stop_reason"] in ("time_limit", "all_hotspots")
+    for r in range(5):
+        agent = res["messages"]["per_process"][f"agent-{r}"]
+        assert agent is not None
+    import json
+
+    for r in range(5):
+        st = json.loads((tmp_path / "proc" / f"agent-{r}.json").read_text())
+        assert st["first_tick"] == 0
+        assert st["ticks_handled"] == res["ticks"]
+        assert st["duplicate_ticks"] == 0
+    assert res["messages"]["dropped"] > 0  # rain's radio loss is active
+    assert res["messages"]["lost_in_transit"] == 0
+
+
+def _burner() -> subprocess.Popen[bytes]:
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+
+
+def test_same_seed_with_radio_loss_gives_identical_message_digests(tmp_path: Path) -> None:
+    common = ("run.robots=4", "run.duration_s=12.8", "run.seed=7",
+              "weather.clear.radio_loss=0.3")
+    a = run_mission(_cfg(tmp_path / "a", *common), quiet=True)
+    burner = _burner()
+    try:
+        b = run_mission(_cfg(tmp_path / "b", *common), quiet=True)
+    finally:
+        burner.kill()
+        burner.wait()
+    da = {k: v["digest"] for k, v in a["messages"]["per_process"].items()}
+    db = {k: v["digest"] for k, v in b["messages"]["per_process"].items()}
+    assert set(da) == {"world", "supervisor", "agent-0", "agent-1", "agent-2", "agent-3"}
+    assert da == db
+    assert a["messages"]["dropped"] > 0
+    for key in ("wall_time_s",):
+        a.pop(key), b.pop(key)
+    assert a == b
+
+
+def test_sigkilled_agent_is_reported_and_run_completes(tmp_path: Path) -> None:
+    obs = Observer("kill1", 3)
+    try:
+        proc = launch(tmp_path, "--robots", "3", "--duration", "20", "--run-id", "kill1",
+                      connect=obs.endpoint)
+        obs.wait_tick(150, timeout=60)
+        os.kill(pids(tmp_path)["agent-1"], signal.SIGKILL)
+        assert finish(proc, timeout=120) == 0
+    finally:
+        obs.close()
+    res = results(tmp_path)
+    assert res["stop_reason"] in ("time_limit", "all_hotspots")
+    lost = res["robots_lost"]
+    assert [x["robot"] for x in lost] == [1]
+    assert 150 <= lost[0]["tick"] < res["ticks"]
+
+
+def test_ctrl_c_on_launch_stops_every_child_and_writes_results(tmp_path: Path) -> None:
+    obs = Observer("ctrlc1", 3)
+    try:
+        proc = launch(tmp_path, "--robots", "3", "--duration", "600", "--run-id", "ctrlc1",
+                      connect=obs.endpoint)
+        obs.wait_tick(50, timeout=60)
+        children = pids(tmp_path)
+        proc.send_signal(signal.SIGINT)
+        code = finish(proc, timeout=60)
+    finally:
+        obs.close()
+    assert code == 130
+    assert len(children) == 5
+    assert not [name for name, pid in children.items() if pid_alive(pid)]
+    res = results(tmp_path)
+    assert res["stop_reason"] == "interrupted"
+    assert 50 <= res["ticks"] < 600 / 0.032
