@@ -97,3 +97,55 @@ def test_ctrl_c_on_launch_stops_every_child_and_writes_results(tmp_path: Path) -
     res = results(tmp_path)
     assert res["stop_reason"] == "interrupted"
     assert 50 <= res["ticks"] < 600 / 0.032
+
+
+def _garbage(rng, valid: bytes) -> list[bytes]:
+    import msgpack
+
+    return [
+        bytes(rng.integers(0, 256, size=int(rng.integers(1, 64)), dtype="uint8")),
+        valid[: max(1, len(valid) // 2)],  # truncated real message
+        msgpack.packb({"type": "WHEEL_CMD", "tick": "soon", "robot": 0, "left": 1, "right": 1}),
+        msgpack.packb({"type": "SAMPLE_REQUEST", "robot": 0, "tick": 1, "seq": 0,
+                       "x": float("nan"), "y": 0.0}),
+        msgpack.packb({"type": "SENSORS", "tick": -5}),
+        msgpack.packb([1, 2, 3]),
+        b"",
+    ]
+
+
+def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path) -> None:
+    import numpy as np
+
+    from rant.messages import SampleRequest, encode
+
+    robots = 3
+    obs = Observer("junk1", robots)
+    k = obs.keys
+    keys = [k.tick(), k.supervisor_done(), k.stop(), k.env(), k.progress(), k.hello("world"),
+            k.hello("supervisor"), k.ready("supervisor"), f"{k.root}/unknown/key"]
+    for r in range(robots):
+        keys += [k.sensors(r), k.cmd(r), k.radio_up(r), k.radio_down(r), k.agent_done(r),
+                 k.ready("agent", r), k.truth(r)]
+    valid = encode(SampleRequest(robot=0, tick=1, seq=0, x=0.0, y=0.0))
+    rng = np.random.default_rng(3)
+    try:
+        proc = launch(tmp_path, "--robots", str(robots), "--duration", "16", "--run-id",
+                      "junk1", connect=obs.endpoint)
+        obs.wait_tick(20, timeout=60)
+        pubs = [obs.node.publisher(key) for key in keys]
+        for _ in range(5):
+            for pub in pubs:
+                for payload in _garbage(rng, valid):
+                    pub.put(payload)
+        obs.wait_tick(300, timeout=60)
+        code = finish(proc, timeout=120)
+    finally:
+        obs.close()
+    assert code == 0
+    res = results(tmp_path)
+    assert res["stop_reason"] in ("time_limit", "all_hotspots")
+    assert res["robots_lost"] == []
+    per = res["messages"]["per_process"]
+    for name in ["world", "supervisor", *(f"agent-{r}" for r in range(robots))]:
+        assert per[name]["invalid"] > 0, f"{name} saw no invalid input"
