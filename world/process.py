@@ -107,6 +107,7 @@ class WorldProcess:
         self.pub_stop = node.publisher(k.stop())
         self.pub_progress = node.publisher(k.progress())
         self.timing = TickTiming()
+        self.loop_started: float | None = None
         self.truth = np.full((3, self.n, self.total_ticks), np.nan)
         node.subscribe(k.cmd("*"), "cmd")
         node.subscribe(k.supervisor_done(), "sdone")
@@ -243,7 +244,7 @@ class WorldProcess:
     def run(self, on_tick: Callable[[int], None] | None = None) -> str:
         """Join, then tick until a stop condition; returns the stop reason."""
         self.join()
-        t0 = time.monotonic()
+        t0 = self.loop_started = time.monotonic()
         next_progress = 0.0
         realtime = self.cfg.clock.mode == "realtime"
         pace = self.cfg.clock.period_s / self.cfg.clock.realtime_factor
@@ -282,6 +283,7 @@ class WorldProcess:
             self.joined, "wall_time_s": wall_time_s, "hotspots": self.hotspots,
             "obstacles": [list(o) for o in obstacles], **self.counters.as_dict(),
             "invalid": self.codec.invalid, "timing": self.timing.summary(),
+            "loop_wall_s": (time.monotonic() - self.loop_started) if self.loop_started else 0.0,
         })
 
 

@@ -1,4 +1,4 @@
-"""Minimal but real stand-ins for the three process cores, for fast clock tests.
+"""Minimal but real stand-ins for the three process cores, for clock tests and benchmarks.
 
 They exercise the runtime (every message really crosses Zenoh) without the cost of
 physics, particle filters or the field: the sim integrates wheel speeds kinematically,
