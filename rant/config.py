@@ -146,6 +146,8 @@ class PFSection:
     motion_floor_theta_rad: float
     gps_sigma_m: float
     heading_sigma_rad: float
+    motion_k_theta_per_m: float
+    reinit_gate_sigma: float
 
 
 @dataclass(frozen=True)
@@ -161,6 +163,43 @@ class FSMSection:
     recover_timeout_s: float
     stuck_pos_eps_m: float
     stuck_time_s: float
+    max_turn_radps: float
+    steer_saturation_rad: float
+    ir_front_threshold: float
+    ir_hard_stop: float
+    ir_turn_gain_radps: float
+    ir_corner_threshold: float
+    ir_corner_boost: float
+    ir_side_threshold: float
+    ir_side_gain_radps: float
+    ir_front_arc_rad: float
+    ir_side_arc_rad: float
+    wall_margin_m: float
+    wall_gain_radps: float
+    band_inner_m: float
+    band_outer_m: float
+    band_width_m: float
+    band_gain_radps: float
+    repel_margin_m: float
+    repel_gain_radps: float
+    forbid_radius_m: float
+    pheromone_gain_radps: float
+    pheromone_grad_scale: float
+    blob_speed_mps: float
+    blob_heading_gain_radps: float
+    blob_edge_boost: float
+    blob_reach_m: float
+    blob_grad_eps: float
+    blob_min_speed_frac: float
+    blob_timeout_s: float
+    bullseye_min_val: float
+    bullseye_patience: int
+    bullseye_improve_eps: float
+    unstuck_reverse_s: float
+    unstuck_reverse_mps: float
+    unstuck_turn_s: float
+    unstuck_turn_radps: float
+    unstuck_forward_mps: float
 
 
 @dataclass(frozen=True)
@@ -168,6 +207,8 @@ class AgentSection:
     telemetry_period_s: float
     telemetry_particles: int
     response_timeout_s: float
+    belief_cells: int
+    belief_cell_m: float
     pf: PFSection
     fsm: FSMSection
 
