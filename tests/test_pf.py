@@ -1,0 +1,113 @@
+"""Particle filter: motion model convention, robustness, and the closed loop with the world's
+sensor models (no Zenoh): accuracy with GPS, drift without it, degeneracy without resampling.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from agent_loop import LoopResult, run_loop
+
+from agent.pf import ParticleFilter
+from rant.config import Config, load_config, with_overrides
+
+SEED = 3
+
+
+@pytest.fixture(scope="module")
+def cfg() -> Config:
+    """One robot in the default (clear) world."""
+    return load_config(overrides=["run.robots=1"])
+
+
+@pytest.fixture(scope="module")
+def clear_run(cfg: Config) -> LoopResult:
+    """The 300 s closed-loop drive in clear weather, shared by the tests that read it."""
+    return run_loop(cfg, SEED, 300.0)
+
+
+def _quiet_pf(cfg: Config, **changes: float) -> ParticleFilter:
+    params = cfg.agent.pf
+    fields = {**params.__dict__, "motion_k_d": 0.0, "motion_k_theta": 0.0,
+              "motion_k_theta_per_m": 0.0, "motion_floor_xy_m": 0.0,
+              "motion_floor_theta_rad": 0.0, **changes}
+    return ParticleFilter(type(params)(**fields), np.random.default_rng(0))
+
+
+@pytest.mark.parametrize(("theta", "dx", "dy"), [(0.0, 0.0, 1.0), (math.pi / 2, 1.0, 0.0),
+                                                 (math.pi, 0.0, -1.0)])
+def test_motion_model_follows_paper_heading(cfg: Config, theta: float, dx: float,
+                                            dy: float) -> None:
+    """theta from +y towards +x: x' = x + d sin theta, y' = y + d cos theta."""
+    pf = _quiet_pf(cfg, init_sigma_xy_m=0.0, init_sigma_theta_rad=0.0)
+    pf.initialise((1.0, 2.0), theta)
+    pf.predict(1.0, 0.0)
+    est = pf.estimate()
+    assert est.x == pytest.approx(1.0 + dx, abs=1e-9)
+    assert est.y == pytest.approx(2.0 + dy, abs=1e-9)
+
+
+def test_heading_mean_is_circular(cfg: Config) -> None:
+    """Headings either side of +-pi average to +-pi, not to 0."""
+    pf = _quiet_pf(cfg)
+    pf.initialise((0.0, 0.0), 0.0)
+    pf.particles[:, 2] = np.where(np.arange(pf.n) % 2 == 0, math.pi - 0.01, -math.pi + 0.01)
+    assert abs(abs(pf.estimate().theta) - math.pi) < 1e-6
+
+
+def test_far_fix_reinitialises_and_nan_never_escapes(cfg: Config) -> None:
+    """A fix no particle explains re-seeds the cloud at it; NaN weights recover to finite."""
+    pf = ParticleFilter(cfg.agent.pf, np.random.default_rng(1))
+    pf.initialise((0.0, 0.0), 0.0)
+    pf.update((3.0, -2.0), 0.0)
+    est = pf.estimate()
+    assert pf.reinits == 1
+    assert math.hypot(est.x - 3.0, est.y + 2.0) < 0.05
+    pf.log_w[:] = np.nan
+    pf.update(None, None)
+    est = pf.estimate()
+    assert all(math.isfinite(v) for v in (est.x, est.y, est.theta))
+    assert pf.neff() == pytest.approx(pf.n)
+
+
+def test_same_seed_same_cloud(cfg: Config) -> None:
+    """The filter is a pure function of its generator's seed."""
+    outs = []
+    for _ in range(2):
+        pf = ParticleFilter(cfg.agent.pf, np.random.default_rng(42))
+        pf.initialise((0.5, 0.5), 0.3)
+        for k in range(50):
+            pf.step(0.01, 0.002, (0.5, 0.5 + 0.01 * k) if k % 8 == 0 else None, 0.3)
+        outs.append(pf.particles.copy())
+    np.testing.assert_array_equal(outs[0], outs[1])
+
+
+def test_closed_loop_clear_300s_accuracy(clear_run: LoopResult) -> None:
+    """Paper-level accuracy on a 300 s drive in clear weather: MAE < 5 cm, max < 30 cm."""
+    assert np.isfinite(clear_run.err[1:]).all()
+    assert clear_run.mae < 0.05
+    assert clear_run.max < 0.3
+    moved = sum(m == "EXPLORE" for m in clear_run.modes)
+    assert moved == len(clear_run.modes)
+
+
+def test_without_gps_the_error_grows(cfg: Config, clear_run: LoopResult) -> None:
+    """Only the first fix: odometry and compass alone drift well past the GPS-aided error."""
+    n = round(120.0 / cfg.clock.period_s)
+    blind = run_loop(cfg, SEED, 120.0, gps=False)
+    third = n // 3
+    assert blind.mae > 5.0 * float(np.nanmean(clear_run.err[:n]))
+    assert blind.max > 0.1
+    assert np.nanmean(blind.err[-third:]) > 2.0 * np.nanmean(blind.err[:third])
+
+
+def test_never_resampling_degenerates(cfg: Config, clear_run: LoopResult) -> None:
+    """alpha = 0 never resamples: the weights pile onto one particle (N_eff about 1)."""
+    run = run_loop(with_overrides(cfg, ["agent.pf.alpha=0.0"]), SEED, 30.0)
+    late = run.neff[round(10.0 / cfg.clock.period_s):]
+    assert np.median(late) < 1.5
+    assert run.brain.localiser.pf.resamples == 0
+    healthy = clear_run.neff[round(20.0 / cfg.clock.period_s):]
+    assert healthy.min() >= cfg.agent.pf.alpha * cfg.agent.pf.particles * 0.5
