@@ -8,6 +8,7 @@ degenerate cases a small experiment produces (one sample, zero variance, ties).
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -82,7 +83,9 @@ def welch(a: Sequence[float | None], b: Sequence[float | None],
         diff = float(x.mean() - y.mean())
         stat = 0.0 if diff == 0 else math.copysign(math.inf, diff)
         return TestResult("welch-t", stat, _degenerate_p(diff, alternative), alternative)
-    res = _st.ttest_ind(x, y, equal_var=False, alternative=alternative)
+    with warnings.catch_warnings():  # one constant sample is fine; scipy warns about it
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = _st.ttest_ind(x, y, equal_var=False, alternative=alternative)
     return TestResult("welch-t", float(res.statistic), float(res.pvalue), alternative)
 
 

@@ -1,0 +1,18 @@
+"""Experiments over seeds: the paper's studies as data, a parallel runner, reports.
+
+``grid`` (pure) expands an experiment into run specs; ``run_specs`` executes them;
+``run_experiment`` does both and writes ``runs.csv``, ``report.md`` and figures.
+Command line: ``rant experiment NAME ...`` or ``python -m rant.experiments NAME ...``.
+"""
+
+from rant.experiments.definitions import NAMES, Condition, Experiment, RunSpec, experiment, grid
+from rant.experiments.runner import (
+    InProcessExecutor,
+    RunError,
+    SubprocessExecutor,
+    run_experiment,
+    run_specs,
+)
+
+__all__ = ["NAMES", "Condition", "Experiment", "InProcessExecutor", "RunError", "RunSpec",
+           "SubprocessExecutor", "experiment", "grid", "run_experiment", "run_specs"]

@@ -1,0 +1,226 @@
+"""Execute run specs in parallel, record every run (failed ones too), show progress.
+
+Each run is one full multi-process mission. By default it runs in its own subprocess
+(:class:`SubprocessExecutor`), so a crash, hang or leaked thread in one run cannot take
+the experiment down: a wall-clock timeout kills that run's process group and the run is
+recorded as failed with its error. Any callable ``(spec, run_dir) -> results`` can be
+injected instead (tests, or :class:`InProcessExecutor` for debugging with a debugger).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from pathlib import Path
+from typing import Any, TextIO
+
+from rant.experiments.definitions import RunSpec
+from rant.experiments.records import make_record, write_csv
+from rant.experiments.worker import DEFAULT_RUN_FN, resolve
+from rant.rundata import load_run, mode_fraction
+
+Execute = Callable[[RunSpec, Path], dict[str, Any]]
+
+
+class RunError(RuntimeError):
+    """A run did not produce results; the message is what the record keeps."""
+
+
+def run_overrides(spec: RunSpec, run_dir: Path, tag: str) -> list[str]:
+    """The spec's overrides plus the per-run output folder and a unique run id."""
+    rid = f"{spec.experiment}-{spec.name}-{tag}"[:64]
+    return [*spec.overrides, f'run.out="{run_dir}"', f'run.run_id="{rid}"']
+
+
+class SubprocessExecutor:
+    """Run each spec as ``python -m rant.experiments.worker`` with a wall-clock timeout."""
+
+    def __init__(self, run_fn: str = DEFAULT_RUN_FN, config: str | None = None,
+                 timeout_s: float | None = None, tag: str | None = None) -> None:
+        self.run_fn, self.config, self.timeout_s = run_fn, config, timeout_s
+        self.tag = tag or uuid.uuid4().hex[:6]
+        self._procs: set[subprocess.Popen] = set()
+        self._lock = threading.Lock()
+
+    def __call__(self, spec: RunSpec, run_dir: Path) -> dict[str, Any]:
+        """Run ``spec`` into ``run_dir``; its results dict, or :class:`RunError`."""
+        run_dir.mkdir(parents=True, exist_ok=True)
+        job, result = run_dir / "job.json", run_dir / "job_result.json"
+        result.unlink(missing_ok=True)
+        job.write_text(json.dumps({"run_fn": self.run_fn, "config": self.config,
+                                   "overrides": run_overrides(spec, run_dir, self.tag),
+                                   "result": str(result)}), encoding="utf-8")
+        log_path = run_dir / "worker.log"
+        with log_path.open("wb") as log:
+            proc = subprocess.Popen([sys.executable, "-m", "rant.experiments.worker", str(job)],
+                                    stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    start_new_session=True)
+            with self._lock:
+                self._procs.add(proc)
+            try:
+                rc = proc.wait(timeout=self.timeout_s)
+            except subprocess.TimeoutExpired:
+                self._kill(proc)
+                raise RunError(f"timeout after {self.timeout_s:.0f} s wall") from None
+            finally:
+                with self._lock:
+                    self._procs.discard(proc)
+        if rc != 0 or not result.exists():
+            raise RunError(f"exit code {rc}: {_last_error(log_path)}")
+        return json.loads(result.read_text(encoding="utf-8"))
+
+    @staticmethod
+    def _kill(proc: subprocess.Popen) -> None:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        except ProcessLookupError:
+            pass
+
+    def cancel(self) -> None:
+        """Stop every run still going (their process groups only)."""
+        with self._lock:
+            procs = list(self._procs)
+        for p in procs:
+            self._kill(p)
+
+
+def _last_error(log: Path) -> str:
+    lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    return lines[-1][:300] if lines else "no output"
+
+
+class InProcessExecutor:
+    """Call the run function in this process (serial debugging path; no isolation)."""
+
+    def __init__(self, run_fn: str = DEFAULT_RUN_FN, config: str | None = None) -> None:
+        self.run_fn, self.config, self.tag = run_fn, config, uuid.uuid4().hex[:6]
+
+    def __call__(self, spec: RunSpec, run_dir: Path) -> dict[str, Any]:
+        """Run ``spec`` into ``run_dir`` in this process."""
+        from rant.config import load_config
+
+        cfg = load_config(self.config, run_overrides(spec, run_dir, self.tag))
+        return dict(resolve(self.run_fn)(cfg, quiet=True))
+
+
+def _fmt(seconds: float) -> str:
+    s = round(seconds)
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+class Progress:
+    """One line per finished run on a stream: done/total, failures, elapsed, ETA."""
+
+    def __init__(self, total: int, stream: TextIO | None, clock: Callable[[], float]) -> None:
+        self.total, self.stream, self.clock = total, stream, clock
+        self.start, self.done, self.failed = clock(), 0, 0
+
+    def update(self, spec: RunSpec, record: dict[str, Any]) -> str:
+        """Count ``record`` and print (and return) the progress line."""
+        self.done += 1
+        self.failed += record["status"] != "ok"
+        elapsed = self.clock() - self.start
+        eta = elapsed / self.done * (self.total - self.done)
+        what = "ok" if record["status"] == "ok" else f"FAILED ({record['error'][:80]})"
+        line = (f"[{self.done}/{self.total}] {spec.experiment} {spec.name}: {what} in "
+                f"{record['wall_s']:.1f} s | {self.failed} failed | elapsed {_fmt(elapsed)} "
+                f"| ETA {_fmt(eta)}")
+        if self.stream is not None:
+            print(line, file=self.stream, flush=True)
+        return line
+
+
+def derived_metrics(run_dir: Path) -> dict[str, float]:
+    """Metrics computed here from the run folder's files (NaN when a file is missing)."""
+    try:
+        run = load_run(run_dir)
+    except (OSError, ValueError, KeyError):
+        return {}
+    return {"blob_mode_fraction": mode_fraction(run, "BLOB")}
+
+
+def execute_one(spec: RunSpec, run_dir: Path, execute: Execute,
+                clock: Callable[[], float] = time.monotonic) -> dict[str, Any]:
+    """Run one spec and turn whatever happens into a record (never raises for a bad run)."""
+    t0 = clock()
+    try:
+        results = execute(spec, run_dir)
+    except Exception as exc:  # a failed run is data, the experiment goes on
+        msg = str(exc) if isinstance(exc, RunError) else f"{type(exc).__name__}: {exc}"
+        return make_record(spec, "failed", run_dir, clock() - t0, error=msg)
+    derived = derived_metrics(run_dir) if (run_dir / "results.json").exists() else {}
+    return make_record(spec, "ok", run_dir, clock() - t0, results, derived=derived)
+
+
+def run_specs(specs: Sequence[RunSpec], out_dir: Path, execute: Execute, jobs: int = 1,
+              progress: TextIO | None = sys.stderr,
+              clock: Callable[[], float] = time.monotonic) -> list[dict[str, Any]]:
+    """Run every spec (``jobs`` at a time) into ``out_dir/runs/<name>``; records in spec order.
+
+    ``runs.csv`` is rewritten after each finished run, so an interrupted experiment keeps
+    what it has. On Ctrl-C the runs still going are stopped and the partial records returned.
+    """
+    if jobs < 1:
+        raise ValueError("jobs must be at least 1")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    prog = Progress(len(specs), progress, clock)
+    records: dict[int, dict[str, Any]] = {}
+    pool = ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="rant-run")
+    futures: dict[Future, int] = {
+        pool.submit(execute_one, s, out_dir / "runs" / s.name, execute, clock): i
+        for i, s in enumerate(specs)}
+    pending = set(futures)
+    try:
+        while pending:
+            finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                i = futures[fut]
+                records[i] = fut.result()
+                prog.update(specs[i], records[i])
+                write_csv([records[k] for k in sorted(records)], out_dir / "runs.csv")
+    except KeyboardInterrupt:
+        for fut in pending:
+            fut.cancel()
+        cancel = getattr(execute, "cancel", None)
+        if cancel is not None:
+            cancel()
+        print("interrupted: stopping runs in progress", file=sys.stderr)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    return [records[k] for k in sorted(records)]
+
+
+def run_experiment(name: str, seeds: Sequence[int], out_dir: Path, jobs: int = 1,
+                   overrides: Sequence[str] = (), robots: Sequence[int] | None = None,
+                   execute: Execute | None = None, progress: TextIO | None = sys.stderr,
+                   plots: bool = True) -> tuple[list[dict[str, Any]], Path]:
+    """Grid, run, then write runs.csv, report.md and figures under ``out_dir``.
+
+    Returns the records and the report's path. ``execute`` defaults to a
+    :class:`SubprocessExecutor` calling ``rant.launcher.run_mission``.
+    """
+    from rant.experiments.definitions import experiment, grid
+    from rant.experiments.report import write_report
+
+    specs = grid(name, seeds, overrides, robots)
+    exp = experiment(name, robots)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "experiment.json").write_text(json.dumps(
+        {"experiment": name, "seeds": list(seeds), "overrides": list(overrides),
+         "robots": list(robots) if robots else None, "jobs": jobs,
+         "runs": [s.name for s in specs]}, indent=1), encoding="utf-8")
+    records = run_specs(specs, out_dir, execute or SubprocessExecutor(), jobs, progress)
+    write_csv(records, out_dir / "runs.csv")
+    return records, write_report(exp, records, out_dir, seeds, plots)
