@@ -28,6 +28,7 @@ from rant.experiments.worker import DEFAULT_RUN_FN, resolve
 from rant.rundata import load_run, mode_fraction
 
 Execute = Callable[[RunSpec, Path], dict[str, Any]]
+KILL_GRACE_S = 20.0  # s (wall) a timed-out run gets to stop its processes before SIGKILL
 
 
 class RunError(RuntimeError):
@@ -80,8 +81,8 @@ class SubprocessExecutor:
     @staticmethod
     def _kill(proc: subprocess.Popen) -> None:
         try:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(timeout=10)
+            os.killpg(proc.pid, signal.SIGTERM)  # the worker stops its mission's children
+            proc.wait(timeout=KILL_GRACE_S)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
@@ -174,6 +175,7 @@ def run_specs(specs: Sequence[RunSpec], out_dir: Path, execute: Execute, jobs: i
     """
     if jobs < 1:
         raise ValueError("jobs must be at least 1")
+    out_dir = out_dir.resolve()  # run.out must be absolute: workers may run elsewhere
     out_dir.mkdir(parents=True, exist_ok=True)
     prog = Progress(len(specs), progress, clock)
     records: dict[int, dict[str, Any]] = {}
