@@ -91,6 +91,7 @@ class ArenaSection:
     rock_radius_m: tuple[float, float]
     tree_radius_m: tuple[float, float]
     obstacle_clearance_m: float
+    layout_attempts: int
     spawn_center_m: tuple[float, float]
     spawn_radius_m: float
     spawn_spacing_m: float
@@ -110,6 +111,10 @@ class RobotSection:
     mass_kg: float
     max_speed_mps: float
     max_wheel_accel_radps2: float
+    friction: float
+    slip_mean_ratio: float
+    slip_correlation_s: float
+    slip_max_ratio: float
 
 
 @dataclass(frozen=True)
@@ -118,17 +123,22 @@ class SensorSection:
     gps_period_s: float
     gps_dropout: float
     compass_sigma_rad: float
-    encoder_slip_sigma: float
     ir_range_m: float
     ir_corner_range_m: float
     ir_max_value: float
     ir_noise_sigma: float
+    ir_response_exponent: float
+    ir_layout: tuple[tuple[float, float, float], ...]
+    ir_corner: tuple[int, ...]
+    ir_dense_max_robots: int
 
 
 @dataclass(frozen=True)
 class WorldSection:
     physics_substeps: int
     truth_period_ticks: int
+    collision_slop_m: float
+    contact_push_out: float
     arena: ArenaSection
     robot: RobotSection
     sensors: SensorSection

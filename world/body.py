@@ -1,0 +1,107 @@
+"""Differential drive of every robot at once: wheel speeds, acceleration limits, slip, encoders.
+
+The motors hold commanded wheel angular speeds (clipped to the weather's top speed and
+reached under an acceleration limit); the encoders count that wheel rotation exactly. The
+ground moves each wheel's contact by ``r * omega * (1 - s)``, where the slip ratio ``s``
+is a per-wheel Ornstein-Uhlenbeck process with mean ``slip_mean_ratio * sigma`` and spread
+``sigma = weather.slip_sigma * terrain multiplier``. So odometry over-reads the distance a
+little in clear weather and clearly in rain, and left/right slip differences make the
+heading drift. Pymunk then resolves contacts with walls, obstacles and other robots.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+
+from rant.config import RobotSection, Weather
+
+
+class DiffDrive:
+    """Wheel state of ``n`` robots as (n, 2) arrays, columns (left, right)."""
+
+    def __init__(self, n: int, robot: RobotSection, weather: Weather, period_s: float,
+                 substeps: int, rng: np.random.Generator) -> None:
+        self.n = n
+        self.r = robot.wheel_radius_m
+        self.track = robot.track_m
+        self.max_wheel = robot.max_speed_mps * weather.speed_factor / robot.wheel_radius_m
+        self.dt = period_s / substeps
+        self.max_dw = robot.max_wheel_accel_radps2 * self.dt
+        self.slip_mean = robot.slip_mean_ratio
+        self.slip_max = robot.slip_max_ratio
+        self.slip_sigma = weather.slip_sigma
+        self.keep = math.exp(-period_s / robot.slip_correlation_s)
+        self.rng = rng
+        self.cmd = np.zeros((n, 2))
+        self.omega = np.zeros((n, 2))
+        self.alive = np.ones(n, dtype=bool)
+        self.enc = np.zeros((n, 2))
+        self.noise = rng.standard_normal((n, 2))  # unit-variance OU state, stationary start
+        self.slip = np.zeros((n, 2))
+        ramp = self.max_dw * np.arange(1, substeps + 1, dtype=float)[:, None, None]
+        self._ramp = ramp
+        self._neg_ramp = -ramp
+
+    def command(self, i: int, left: float, right: float) -> None:
+        """Hold wheel speeds (rad/s), clipped to top speed; ignored for a disabled robot."""
+        if not (math.isfinite(left) and math.isfinite(right)):
+            raise ValueError(f"robot {i}: wheel speeds must be finite, got {left}, {right}")
+        if self.alive[i]:
+            m = self.max_wheel
+            self.cmd[i] = (min(max(left, -m), m), min(max(right, -m), m))
+
+    def disable(self, i: int) -> None:
+        """Wheels stop now and forever (the robot's process died)."""
+        self.alive[i] = False
+        self.cmd[i] = 0.0
+        self.omega[i] = 0.0
+
+    def update_slip(self, terrain: np.ndarray) -> None:
+        """Advance the slip processes by one control period, scaled by terrain (n,)."""
+        a = self.keep
+        z = self.rng.standard_normal((self.n, 2))
+        self.noise = a * self.noise + math.sqrt(1.0 - a * a) * z
+        s = (self.slip_sigma * terrain)[:, None] * (self.slip_mean + self.noise)
+        self.slip = np.minimum(np.maximum(s, -self.slip_max), self.slip_max)
+
+    def tick(self) -> tuple[list[float], list[float]]:
+        """Wheel speeds over one control period's substeps; counts encoders.
+
+        The command is constant within a period, so the acceleration-limited speed after
+        substep k is ``omega0 + clip(cmd - omega0, -k dw, k dw)``: all substeps in one pass.
+        Returns each body's mean speeds over the period, ``v`` (m/s) and ``w`` (rad/s, CCW),
+        which move it exactly as far as its wheels' ground travel.
+        """
+        delta = self.cmd - self.omega
+        om = self.omega + np.minimum(np.maximum(delta, self._neg_ramp), self._ramp)
+        total = om.sum(axis=0)
+        self.enc += total * self.dt
+        self.omega = om[-1]
+        ground = total * (self.r * (1.0 - self.slip) / len(om))
+        gl = ground[:, 0]
+        gr = ground[:, 1]
+        return (0.5 * (gl + gr)).tolist(), ((gr - gl) / self.track).tolist()
+
+    def take_encoders(self) -> np.ndarray:
+        """Wheel rotation (rad) of each wheel since the last call, (n, 2); resets the count."""
+        out = self.enc
+        self.enc = np.zeros((self.n, 2))
+        return out
+
+
+def make_robot(space: pymunk.Space, robot: RobotSection, x: float, y: float, phi: float,
+               group: int, friction: float) -> pymunk.Body:
+    """A dynamic box body for one robot at (x, y), pymunk angle phi; its own shape group."""
+    size = (robot.length_m, robot.width_m)
+    body = pymunk.Body(robot.mass_kg, pymunk.moment_for_box(robot.mass_kg, size))
+    body.position = (x, y)
+    body.angle = phi
+    shape = pymunk.Poly.create_box(body, size)
+    shape.friction = friction
+    shape.elasticity = 0.0
+    shape.filter = pymunk.ShapeFilter(group=group)
+    space.add(body, shape)
+    return body

@@ -1,0 +1,215 @@
+"""Sensor models: sixteen Koala-like IR rays (vectorised and per-ray reference), GPS, compass.
+
+IR: each sensor ``ds0..ds15`` is a ray from a mount point on the body box, in a fixed
+direction in the body frame (layout in ``world.sensors.ir_layout``, numbered as on the
+Koala: front-right, right side, rear, left side, front-left). Its reading falls
+monotonically from ``ir_max_value`` at contact to 0 at its range:
+``value = max * (1 - d / range) ** ir_response_exponent`` for ``d < range``, else 0;
+Gaussian noise is added to readings that see something, clipped to ``[0, max]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from rant.config import ConfigError, SensorSection
+from world.geometry import ray_box, ray_box_local, ray_circle
+
+IR_COUNT = 16
+
+
+@dataclass(frozen=True)
+class IRLayout:
+    """Mount points (m, body frame: fwd, left), bearings (rad CCW from forward), ranges (m)."""
+
+    fwd: np.ndarray
+    left: np.ndarray
+    bearing: np.ndarray
+    range_m: np.ndarray
+
+    @classmethod
+    def from_config(cls, s: SensorSection) -> IRLayout:
+        """Layout from the config table, corner sensors given the shorter range."""
+        if len(s.ir_layout) != IR_COUNT:
+            raise ConfigError(f"'world.sensors.ir_layout' needs {IR_COUNT} rows, "
+                              f"got {len(s.ir_layout)}")
+        rows = np.array(s.ir_layout, dtype=float)
+        rng = np.full(IR_COUNT, s.ir_range_m)
+        for k in s.ir_corner:
+            if not 0 <= k < IR_COUNT:
+                raise ConfigError(f"'world.sensors.ir_corner' index {k} out of range")
+            rng[k] = s.ir_corner_range_m
+        return cls(rows[:, 0], rows[:, 1], rows[:, 2], rng)
+
+
+def ir_response(dist: np.ndarray, range_m: np.ndarray | float, max_value: float,
+                exponent: float) -> np.ndarray:
+    """Noise-free reading at distance ``dist`` (m): max at contact, 0 at and beyond range."""
+    frac = np.clip(1.0 - np.asarray(dist) / range_m, 0.0, 1.0)
+    return max_value * frac ** exponent
+
+
+def ir_distance(value: np.ndarray, range_m: np.ndarray | float, max_value: float,
+                exponent: float) -> np.ndarray:
+    """Inverse of :func:`ir_response`: distance (m) for a reading; range for a 0 reading."""
+    frac = np.clip(np.asarray(value) / max_value, 0.0, 1.0) ** (1.0 / exponent)
+    return (1.0 - frac) * range_m
+
+
+def ray_frames(x: np.ndarray, y: np.ndarray, phi: np.ndarray,
+               layout: IRLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """World origins and unit directions of every robot's rays, each (n, 16); phi pymunk angle."""
+    c = np.cos(phi)[:, None]
+    s = np.sin(phi)[:, None]
+    ox = x[:, None] + c * layout.fwd - s * layout.left
+    oy = y[:, None] + s * layout.fwd + c * layout.left
+    a = phi[:, None] + layout.bearing
+    return ox, oy, np.cos(a), np.sin(a)
+
+
+def _fold(t: np.ndarray, rows: np.ndarray, dist: np.ndarray) -> None:
+    """``t[rows[p]] = min(t[rows[p]], dist[p])`` for sorted ``rows``, in place."""
+    first = np.flatnonzero(np.concatenate(([True], rows[1:] != rows[:-1])))
+    r = rows[first]
+    t[r] = np.minimum(t[r], np.minimum.reduceat(dist, first, axis=0))
+
+
+class RayCaster:
+    """Vectorised IR casts against the arena walls, static circles and the robots' boxes.
+
+    Walls are taken as the inside of the square ``[-half, half]^2`` (their inner faces),
+    exact for rays starting inside the arena. Circles and robots are cast only when some
+    robot is close enough to see one; robot boxes as one dense (rays x robots) table up to
+    ``dense_max`` robots, beyond that as a list of close pairs folded in by ``reduceat``.
+    Few numpy calls per tick matter more than array sizes at swarm sizes of tens.
+    """
+
+    def __init__(self, layout: IRLayout, half_size: float, circles: np.ndarray,
+                 half_length: float, half_width: float, dense_max: int) -> None:
+        """``circles`` rows (x, y, r), m; robot body boxes of the given half sizes."""
+        self.layout = layout
+        self.half = half_size
+        circles = circles.reshape(-1, 3)
+        self.cx, self.cy, self.cr = (circles[:, k] for k in range(3))
+        self.hl = half_length
+        self.hw = half_width
+        self.dense_max = dense_max
+        self.range_m = layout.range_m
+        # Farthest a ray can reach from its robot's centre; beyond it a shape is unseen.
+        reach = float(np.hypot(layout.fwd, layout.left).max() + layout.range_m.max())
+        self.circle_r2 = (reach + self.cr) ** 2
+        self.robot_r2 = (reach + math.hypot(half_length, half_width)) ** 2
+        self._masks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _mask(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Off-diagonal pairs (n, n) and, per ray, inf on its own robot's column (16n, n)."""
+        if n not in self._masks:
+            eye = np.eye(n, dtype=bool)
+            own = np.where(np.repeat(eye, IR_COUNT, axis=0), np.inf, 0.0)
+            self._masks[n] = (~eye, own)
+        return self._masks[n]
+
+    def cast(self, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Distance (m) seen by each ray, (n, 16); inf where nothing is within its range."""
+        lay = self.layout
+        n = len(x)
+        c = np.cos(phi)[:, None]
+        s = np.sin(phi)[:, None]
+        ox = x[:, None] + (c * lay.fwd - s * lay.left)
+        oy = y[:, None] + (s * lay.fwd + c * lay.left)
+        a = phi[:, None] + lay.bearing
+        dx = np.cos(a)
+        dy = np.sin(a)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.maximum(np.minimum((np.copysign(self.half, dx) - ox) / dx,
+                                      (np.copysign(self.half, dy) - oy) / dy), 0.0)
+        if len(self.cx):
+            ex = x[:, None] - self.cx
+            ey = y[:, None] - self.cy
+            if (ex * ex + ey * ey < self.circle_r2).any():
+                d = ray_circle(ox.reshape(-1, 1), oy.reshape(-1, 1), dx.reshape(-1, 1),
+                               dy.reshape(-1, 1), self.cx, self.cy, self.cr)
+                t = np.minimum(t, d.min(axis=1).reshape(n, IR_COUNT))
+        if n > 1:
+            ex = x[:, None] - x
+            ey = y[:, None] - y
+            off, own = self._mask(n)
+            near = (ex * ex + ey * ey < self.robot_r2) & off
+            if n <= self.dense_max:
+                if near.any():
+                    t = np.minimum(t, self._dense(x, y, phi, ox, oy, a, c[:, 0], s[:, 0], own))
+            else:
+                i, j = np.nonzero(near)
+                if len(i):
+                    jc = j[:, None]
+                    pj = phi[jc]
+                    d = ray_box(ox[i], oy[i], dx[i], dy[i], x[jc], y[jc], np.cos(pj),
+                                np.sin(pj), self.hl, self.hw)
+                    _fold(t, i, d)
+        return np.where(t < self.range_m, t, np.inf)
+
+    def _dense(self, x: np.ndarray, y: np.ndarray, phi: np.ndarray, ox: np.ndarray,
+               oy: np.ndarray, a: np.ndarray, c: np.ndarray, s: np.ndarray,
+               own: np.ndarray) -> np.ndarray:
+        """Every ray against every other robot's box, (n, 16)."""
+        n = len(x)
+        px = ox.reshape(-1, 1) - x
+        py = oy.reshape(-1, 1) - y
+        rel = a.reshape(-1, 1) - phi
+        d = ray_box_local(px * c + py * s, py * c - px * s, np.cos(rel), np.sin(rel),
+                          self.hl, self.hw)
+        return (d + own).min(axis=1).reshape(n, IR_COUNT)
+
+
+def cast_reference(space: pymunk.Space, x: np.ndarray, y: np.ndarray, phi: np.ndarray,
+                   layout: IRLayout, groups: list[int]) -> np.ndarray:
+    """Plain per-ray cast with pymunk's segment query (own body excluded by shape group)."""
+    ox, oy, dx, dy = ray_frames(x, y, phi, layout)
+    out = np.full(ox.shape, np.inf)
+    for i in range(ox.shape[0]):
+        filt = pymunk.ShapeFilter(group=groups[i])
+        for k in range(IR_COUNT):
+            rk = float(layout.range_m[k])
+            start = (float(ox[i, k]), float(oy[i, k]))
+            end = (start[0] + rk * float(dx[i, k]), start[1] + rk * float(dy[i, k]))
+            hit = space.segment_query_first(start, end, 0.0, filt)
+            if hit is not None and hit.alpha * rk < rk:
+                out[i, k] = hit.alpha * rk
+    return out
+
+
+def ir_readings(dist: np.ndarray, layout: IRLayout, s: SensorSection,
+                rng: np.random.Generator) -> np.ndarray:
+    """Noisy IR counts from ray distances (n, 16); exactly 0 where nothing is in range."""
+    noise = rng.standard_normal(dist.shape)
+    frac = 1.0 - dist / layout.range_m  # -inf where nothing is seen
+    seen = frac > 0.0
+    frac = np.maximum(frac, 0.0)
+    if s.ir_response_exponent != 1.0:
+        frac = frac ** s.ir_response_exponent
+    val = s.ir_max_value * frac + (s.ir_noise_sigma * seen) * noise
+    return np.minimum(np.maximum(val, 0.0), s.ir_max_value)
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def compass_readings(theta: np.ndarray, s: SensorSection, rng: np.random.Generator) -> np.ndarray:
+    """Heading (paper convention) plus N(0, compass_sigma^2), wrapped; one per robot."""
+    return wrap_angle(theta + s.compass_sigma_rad * rng.standard_normal(len(theta)))
+
+
+def gps_readings(x: np.ndarray, y: np.ndarray, s: SensorSection, rng: np.random.Generator,
+                 dropout_rng: np.random.Generator) -> list[tuple[float, float] | None]:
+    """Position plus N(0, gps_sigma^2) per axis; None where the fix drops out."""
+    e = s.gps_sigma_m * rng.standard_normal((len(x), 2))
+    lost = dropout_rng.random(len(x)) < s.gps_dropout
+    gx = (x + e[:, 0]).tolist()
+    gy = (y + e[:, 1]).tolist()
+    return [None if lost[k] else (gx[k], gy[k]) for k in range(len(x))]
