@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import resource
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -74,9 +75,19 @@ def put(pub: zenoh.Publisher, key: str, msg: object, counters: Counters | None =
     pub.put(payload)
 
 
+def resource_usage() -> dict[str, float]:
+    """CPU seconds and peak RSS (MiB) of this process so far, for the benchmarks."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return {"cpu_s": ru.ru_utime + ru.ru_stime, "peak_rss_mib": ru.ru_maxrss / 1024.0}
+
+
 def write_stats(path: Path, data: dict[str, object]) -> None:
-    """Write a process's stats file atomically (tmp + rename), so a crash never leaves half."""
+    """Write a process's stats file atomically (tmp + rename), so a crash never leaves half.
+
+    CPU time and peak RSS are added under ``resources``.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    tmp.write_text(json.dumps({**data, "resources": resource_usage()}, indent=1,
+                              sort_keys=True))
     tmp.replace(path)
