@@ -111,3 +111,11 @@ def test_never_resampling_degenerates(cfg: Config, clear_run: LoopResult) -> Non
     assert run.brain.localiser.pf.resamples == 0
     healthy = clear_run.neff[round(20.0 / cfg.clock.period_s):]
     assert healthy.min() >= cfg.agent.pf.alpha * cfg.agent.pf.particles * 0.5
+
+
+def test_closed_loop_rain_stays_accurate(cfg: Config) -> None:
+    """Rain (6 % slip, 1.6x motion noise, half speed): still centimetre-level with GPS."""
+    run = run_loop(with_overrides(cfg, ["run.weather=rain"]), SEED, 60.0)
+    assert np.isfinite(run.err[1:]).all()
+    assert run.mae < 0.05
+    assert run.max < 0.3
