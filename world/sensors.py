@@ -17,7 +17,7 @@ import numpy as np
 import pymunk
 
 from rant.config import ConfigError, SensorSection
-from world.geometry import ray_box, ray_box_local, ray_circle
+from world.geometry import ray_box_local, ray_circle
 
 IR_COUNT = 16
 
@@ -95,6 +95,9 @@ class RayCaster:
         self.half = half_size
         circles = circles.reshape(-1, 3)
         self.cx, self.cy, self.cr = (circles[:, k] for k in range(3))
+        self.cz = self.cx + 1j * self.cy
+        self.mount = layout.fwd + 1j * layout.left
+        self.heading = np.exp(1j * layout.bearing)
         self.hl = half_length
         self.hw = half_width
         self.dense_max = dense_max
@@ -114,55 +117,47 @@ class RayCaster:
         return self._masks[n]
 
     def cast(self, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> np.ndarray:
-        """Distance (m) seen by each ray, (n, 16); inf where nothing is within its range."""
-        lay = self.layout
+        """Distance (m) seen by each ray, (n, 16); inf where nothing is within its range.
+
+        Points and directions are complex numbers, so a rotation is one numpy call.
+        """
         n = len(x)
-        c = np.cos(phi)[:, None]
-        s = np.sin(phi)[:, None]
-        ox = x[:, None] + (c * lay.fwd - s * lay.left)
-        oy = y[:, None] + (s * lay.fwd + c * lay.left)
-        a = phi[:, None] + lay.bearing
-        dx = np.cos(a)
-        dy = np.sin(a)
+        z = x + 1j * y
+        e = np.exp(1j * phi)
+        e1 = e[:, None]
+        o = z[:, None] + e1 * self.mount  # ray origins (n, 16)
+        u = e1 * self.heading  # unit directions (n, 16)
+        ox, oy, dx, dy = o.real, o.imag, u.real, u.imag
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.maximum(np.minimum((np.copysign(self.half, dx) - ox) / dx,
                                       (np.copysign(self.half, dy) - oy) / dy), 0.0)
         if len(self.cx):
-            ex = x[:, None] - self.cx
-            ey = y[:, None] - self.cy
-            if (ex * ex + ey * ey < self.circle_r2).any():
+            f = z[:, None] - self.cz
+            if (f.real * f.real + f.imag * f.imag < self.circle_r2).any():
                 d = ray_circle(ox.reshape(-1, 1), oy.reshape(-1, 1), dx.reshape(-1, 1),
                                dy.reshape(-1, 1), self.cx, self.cy, self.cr)
                 t = np.minimum(t, d.min(axis=1).reshape(n, IR_COUNT))
         if n > 1:
-            ex = x[:, None] - x
-            ey = y[:, None] - y
+            f = z[:, None] - z
             off, own = self._mask(n)
-            near = (ex * ex + ey * ey < self.robot_r2) & off
+            near = (f.real * f.real + f.imag * f.imag < self.robot_r2) & off
             if n <= self.dense_max:
                 if near.any():
-                    t = np.minimum(t, self._dense(x, y, phi, ox, oy, a, c[:, 0], s[:, 0], own))
+                    # Every ray in every robot's box frame: (16n, n) tables.
+                    ec = e.conj()
+                    lo = (o.reshape(-1, 1) - z) * ec
+                    lu = u.reshape(-1, 1) * ec
+                    d = ray_box_local(lo.real, lo.imag, lu.real, lu.imag, self.hl, self.hw)
+                    t = np.minimum(t, (d + own).min(axis=1).reshape(n, IR_COUNT))
             else:
                 i, j = np.nonzero(near)
                 if len(i):
-                    jc = j[:, None]
-                    pj = phi[jc]
-                    d = ray_box(ox[i], oy[i], dx[i], dy[i], x[jc], y[jc], np.cos(pj),
-                                np.sin(pj), self.hl, self.hw)
-                    _fold(t, i, d)
+                    ec = e[j, None].conj()
+                    lo = (o[i] - z[j, None]) * ec
+                    lu = u[i] * ec
+                    _fold(t, i, ray_box_local(lo.real, lo.imag, lu.real, lu.imag,
+                                              self.hl, self.hw))
         return np.where(t < self.range_m, t, np.inf)
-
-    def _dense(self, x: np.ndarray, y: np.ndarray, phi: np.ndarray, ox: np.ndarray,
-               oy: np.ndarray, a: np.ndarray, c: np.ndarray, s: np.ndarray,
-               own: np.ndarray) -> np.ndarray:
-        """Every ray against every other robot's box, (n, 16)."""
-        n = len(x)
-        px = ox.reshape(-1, 1) - x
-        py = oy.reshape(-1, 1) - y
-        rel = a.reshape(-1, 1) - phi
-        d = ray_box_local(px * c + py * s, py * c - px * s, np.cos(rel), np.sin(rel),
-                          self.hl, self.hw)
-        return (d + own).min(axis=1).reshape(n, IR_COUNT)
 
 
 def cast_reference(space: pymunk.Space, x: np.ndarray, y: np.ndarray, phi: np.ndarray,
