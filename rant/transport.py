@@ -49,6 +49,10 @@ def make_config(transport: TransportSection, listen: Sequence[str] = (),
         conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(transport.mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # No gossip either: links are exactly the ones the topology asks for. With gossip on,
+    # peers opened second links to each other's listeners and, under load, closing the
+    # duplicate fired a liveliness DELETE for a process that was still alive.
+    conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("transport/link/tx/lease", str(transport.lease_ms))
     conf.insert_json5("transport/link/tx/keep_alive", "4")
     if listen:
