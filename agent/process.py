@@ -3,8 +3,8 @@
 Tick ``t``: wait for SENSORS(t) from the world, then for exactly ``n_down`` radio messages
 the supervisor sent in ``t-1`` (counted, so nothing is acted on before it is all here);
 step the brain; offer its radio messages to the lossy radio; publish WHEEL_CMD(t) to the
-world and AGENT_DONE(t, n_up) to the supervisor. Subscriptions are this robot's own keys
-only: never truth, never the field.
+world and supervisor (it carries n_up, the count of radio messages sent in t).
+Subscriptions are this robot's own keys only: never truth, never the field.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import run_dir, run_id
 from rant.messages import (
-    AgentDone,
     Codec,
     EnvState,
     Hello,
@@ -73,7 +72,6 @@ class AgentProcess:
         self.down: dict[int, list[Any]] = defaultdict(list)
         self.pending_sensors: dict[int, Sensors] = {}
         self.pub_cmd = node.publisher(k.cmd(robot), express=True)
-        self.pub_done = node.publisher(k.agent_done(robot), express=True)
         self.pub_up = node.publisher(k.radio_up(robot))
         self.pub_ready = node.publisher(k.ready("agent", robot))
         # Declaration order matters: data keys first, hellos last, so hearing a hello
@@ -156,10 +154,8 @@ class AgentProcess:
         for msg in out.radio_out:
             n_up += self.radio.send(self.pub_up, self.keys.radio_up(self.robot), msg)
         put(self.pub_cmd, self.keys.cmd(self.robot),
-            WheelCmd(tick=t, robot=self.robot, left=float(out.left), right=float(out.right)),
-            self.counters)
-        put(self.pub_done, self.keys.agent_done(self.robot),
-            AgentDone(tick=t, robot=self.robot, n_up=n_up), self.counters)
+            WheelCmd(tick=t, robot=self.robot, left=float(out.left), right=float(out.right),
+                     n_up=n_up), self.counters)
         self.ticks = t + 1
         self.handled += 1
         return True

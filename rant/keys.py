@@ -5,8 +5,8 @@ One function per key so no process spells a key by hand. The tree:
 - ``robot/<k>/sensors``, ``robot/<k>/cmd`` — body link (world <-> its agent, lossless)
 - ``radio/up/<k>``, ``radio/down/<k>`` — radio (agent <-> supervisor, lossy)
 - ``clock/hello/<role>``, ``clock/ready/<role>/<k>``, ``clock/tick``,
-  ``clock/done/agent/<k>``, ``clock/done/supervisor``, ``clock/stop`` — lockstep clock
-- ``truth/<k>`` — true poses (evaluator and recorder only)
+  ``clock/done/supervisor``, ``clock/stop`` — lockstep clock (an agent's ``cmd`` is its done)
+- ``truth/all`` — true poses of the team each tick (evaluator and recorder only)
 - ``env`` — weather state; ``progress`` — run progress for the launcher
 - ``alive/<role>/<k>`` — liveliness tokens
 """
@@ -50,10 +50,6 @@ class Keys:
         """World -> supervisor: tick start with the live set."""
         return f"{self.root}/clock/tick"
 
-    def agent_done(self, robot: int | str) -> str:
-        """Agent -> supervisor: tick done with its radio count."""
-        return f"{self.root}/clock/done/agent/{robot}"
-
     def supervisor_done(self) -> str:
         """Supervisor -> world: tick done with per-robot radio counts."""
         return f"{self.root}/clock/done/supervisor"
@@ -62,9 +58,9 @@ class Keys:
         """World -> all: the run ends."""
         return f"{self.root}/clock/stop"
 
-    def truth(self, robot: int | str) -> str:
-        """World -> evaluator: true pose of ``robot``."""
-        return f"{self.root}/truth/{robot}"
+    def truth(self) -> str:
+        """World -> evaluator and recorder: true poses of the team."""
+        return f"{self.root}/truth/all"
 
     def env(self) -> str:
         """Supervisor -> all: environment (weather) state."""

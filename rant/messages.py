@@ -56,12 +56,18 @@ class Sensors(_Msg, tag="SENSORS"):
 
 
 class WheelCmd(_Msg, tag="WHEEL_CMD"):
-    """Agent -> world: wheel angular speeds (rad/s) to hold during ``tick``."""
+    """Agent -> world and supervisor: wheel speeds (rad/s) for ``tick``; ends the agent's tick.
+
+    It doubles as the agent's "done" for the clock: ``n_up`` is how many radio messages the
+    agent published in ``tick``, so the supervisor waits for exactly that many. One message
+    instead of two halves the agent's per-tick clock traffic.
+    """
 
     tick: Tick
     robot: RobotId
     left: Speed
     right: Speed
+    n_up: Count = 0
 
 
 # ---------------------------------------------------------------- clock (lossless)
@@ -86,14 +92,6 @@ class TickStart(_Msg, tag="TICK"):
 
     tick: Tick
     live: Annotated[list[RobotId], Meta(max_length=100_000)]
-
-
-class AgentDone(_Msg, tag="AGENT_DONE"):
-    """Agent -> supervisor: I finished ``tick`` and published ``n_up`` radio messages in it."""
-
-    tick: Tick
-    robot: RobotId
-    n_up: Count
 
 
 class SupervisorDone(_Msg, tag="SUPERVISOR_DONE"):
@@ -122,13 +120,17 @@ class Progress(_Msg, tag="PROGRESS"):
 
 
 class Truth(_Msg, tag="TRUTH"):
-    """World -> evaluator/recorder: true pose of ``robot`` at ``tick`` (never to agents)."""
+    """World -> evaluator/recorder: true poses of every robot at ``tick`` (never to agents).
+
+    One message per tick for the whole team (NaN is not allowed, so a robot not in the run
+    any more is left out of ``robots``).
+    """
 
     tick: Tick
-    robot: RobotId
-    x: Coord
-    y: Coord
-    theta: Angle
+    robots: Annotated[list[RobotId], Meta(max_length=100_000)]
+    x: Annotated[list[Coord], Meta(max_length=100_000)]
+    y: Annotated[list[Coord], Meta(max_length=100_000)]
+    theta: Annotated[list[Angle], Meta(max_length=100_000)]
 
 
 # ------------------------------------------------------------------- radio (lossy)
@@ -218,7 +220,7 @@ class EnvState(_Msg, tag="ENV"):
 
 RadioUp = SampleRequest | Bullseye | Telemetry
 RadioDown = SampleResponse | Block | StopAll
-ClockMsg = Hello | Ready | TickStart | AgentDone | SupervisorDone | Stop | Progress
+ClockMsg = Hello | Ready | TickStart | SupervisorDone | Stop | Progress
 
 _encoder = msgspec.msgpack.Encoder()
 

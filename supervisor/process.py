@@ -1,6 +1,6 @@
 """The supervisor process: holds the field and the shared maps, answers the radio.
 
-Tick ``t``: learn the live set from TICK(t); wait for every live agent's AGENT_DONE(t, n_up)
+Tick ``t``: learn the live set from TICK(t); wait for every live agent's WHEEL_CMD(t, n_up)
 and exactly ``n_up`` radio messages from each; handle them in canonical order (robot id,
 then sequence number) so the result never depends on arrival order; offer the replies to
 the lossy radio; publish SUPERVISOR_DONE(t) with how many went to each robot.
@@ -20,7 +20,6 @@ from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import run_dir, run_id
 from rant.messages import (
-    AgentDone,
     Codec,
     EnvState,
     Hello,
@@ -29,6 +28,7 @@ from rant.messages import (
     Stop,
     SupervisorDone,
     TickStart,
+    WheelCmd,
 )
 from rant.radio import Counters, Radio, put, write_stats
 from rant.rng import stream
@@ -90,7 +90,7 @@ class SupervisorProcess:
         self.world_alive = True
         self.dead: set[int] = set()
         self.starts: dict[int, TickStart] = {}
-        self.done: dict[int, dict[int, AgentDone]] = defaultdict(dict)
+        self.done: dict[int, dict[int, WheelCmd]] = defaultdict(dict)
         self.up: dict[int, dict[int, list[Any]]] = defaultdict(lambda: defaultdict(list))
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
         self.pub_done = node.publisher(k.supervisor_done(), express=True)
@@ -98,7 +98,7 @@ class SupervisorProcess:
         self.pub_ready = node.publisher(k.ready("supervisor"))
         self.pub_env = node.publisher(k.env())
         node.subscribe(k.tick(), "tick")
-        node.subscribe(k.agent_done("*"), "done")
+        node.subscribe(k.cmd("*"), "done")  # an agent's wheel command ends its tick
         node.subscribe(k.radio_up("*"), "up")
         node.subscribe(k.stop(), "stop")
         node.watch_alive(f"{k.root}/alive/**")
@@ -112,8 +112,8 @@ class SupervisorProcess:
             if msg is not None and msg.tick >= self.tick:  # type: ignore[attr-defined]
                 self.up[msg.tick][msg.robot].append(msg)  # type: ignore[attr-defined]
         elif topic == "done":
-            msg = self.codec.decode(AgentDone, item.payload, self.keys.robot_of(item.key))
-            if isinstance(msg, AgentDone) and msg.tick >= self.tick:
+            msg = self.codec.decode(WheelCmd, item.payload, self.keys.robot_of(item.key))
+            if isinstance(msg, WheelCmd) and msg.tick >= self.tick:
                 self.done[msg.tick][msg.robot] = msg
         elif topic == "tick":
             msg = self.codec.decode(TickStart, item.payload)

@@ -25,7 +25,7 @@ MESSAGES = st.one_of(
               ir=st.lists(st.floats(0, 1e5), min_size=16, max_size=16), n_down=count,
               gps=st.none() | st.lists(coord, min_size=2, max_size=2),
               truth=st.none() | st.lists(angle, min_size=3, max_size=3)),
-    st.builds(m.WheelCmd, tick=tick, robot=robot, left=angle, right=angle),
+    st.builds(m.WheelCmd, tick=tick, robot=robot, left=angle, right=angle, n_up=count),
     st.builds(m.SampleRequest, robot=robot, tick=tick, seq=count, x=coord, y=coord),
     st.builds(m.Bullseye, robot=robot, tick=tick, seq=count, x=coord, y=coord),
     st.builds(m.Telemetry, robot=robot, tick=tick, seq=count, x=coord, y=coord, theta=angle,
@@ -37,7 +37,6 @@ MESSAGES = st.one_of(
     st.builds(m.Block, robot=robot, tick=tick, x=coord, y=coord, r=st.floats(0.01, 100)),
     st.builds(m.StopAll, robot=robot, tick=tick, reason=st.text(max_size=64),
               hotspots=count),
-    st.builds(m.AgentDone, tick=tick, robot=robot, n_up=count),
     st.builds(m.SupervisorDone, tick=tick,
               n_down=st.lists(count, min_size=ROBOTS, max_size=ROBOTS),
               stop=st.sampled_from(["", "all_hotspots"]), hotspots=count),
@@ -45,7 +44,7 @@ MESSAGES = st.one_of(
 )
 
 ALL = (m.Sensors | m.WheelCmd | m.SampleRequest | m.Bullseye | m.Telemetry | m.SampleResponse
-       | m.Block | m.StopAll | m.AgentDone | m.SupervisorDone | m.TickStart)
+       | m.Block | m.StopAll | m.SupervisorDone | m.TickStart)
 
 
 @given(MESSAGES)

@@ -123,10 +123,10 @@ def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path) -> Non
     obs = Observer("junk1", robots)
     k = obs.keys
     keys = [k.tick(), k.supervisor_done(), k.stop(), k.env(), k.progress(), k.hello("world"),
-            k.hello("supervisor"), k.ready("supervisor"), f"{k.root}/unknown/key"]
+            k.hello("supervisor"), k.ready("supervisor"), k.truth(), f"{k.root}/unknown/key"]
     for r in range(robots):
-        keys += [k.sensors(r), k.cmd(r), k.radio_up(r), k.radio_down(r), k.agent_done(r),
-                 k.ready("agent", r), k.truth(r)]
+        keys += [k.sensors(r), k.cmd(r), k.radio_up(r), k.radio_down(r),
+                 k.ready("agent", r)]
     valid = encode(SampleRequest(robot=0, tick=1, seq=0, x=0.0, y=0.0))
     rng = np.random.default_rng(3)
     try:

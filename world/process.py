@@ -102,7 +102,7 @@ class WorldProcess:
         k = self.keys
         self.pub_tick = node.publisher(k.tick(), express=True)
         self.pub_sensors = [node.publisher(k.sensors(r), express=True) for r in range(self.n)]
-        self.pub_truth = [node.publisher(k.truth(r)) for r in range(self.n)]
+        self.pub_truth = node.publisher(k.truth())
         self.pub_hello = node.publisher(k.hello("world"))
         self.pub_stop = node.publisher(k.stop())
         self.pub_progress = node.publisher(k.progress())
@@ -193,12 +193,13 @@ class WorldProcess:
         live = sorted(self.live)
         put(self.pub_tick, self.keys.tick(), TickStart(tick=t, live=live), self.counters)
         truth_due = t % self.cfg.world.truth_period_ticks == 0
-        for r in live:  # dead or not-yet-joined robots stay NaN in the trajectories
-            pose = self.sim.true_pose(r)
+        poses = [self.sim.true_pose(r) for r in live]
+        for r, pose in zip(live, poses, strict=True):  # dead robots stay NaN
             self.truth[:, r, t] = pose
-            if truth_due:
-                put(self.pub_truth[r], "", Truth(tick=t, robot=r, x=pose[0], y=pose[1],
-                                                 theta=pose[2]))
+        if truth_due:
+            put(self.pub_truth, "", Truth(tick=t, robots=live, x=[p[0] for p in poses],
+                                          y=[p[1] for p in poses],
+                                          theta=[p[2] for p in poses]))
         oracle = self.cfg.run.localisation == "truth"
         for r in live:
             rd = readings[r]
