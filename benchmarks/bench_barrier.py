@@ -42,12 +42,19 @@ def run(agents: int, ticks: int, loss: float) -> dict[str, float]:
         for p in procs:
             p.wait(timeout=600)
         world = json.loads((out / "proc" / "world.json").read_text())
+        sup = json.loads((out / "proc" / "supervisor.json").read_text())
+        agent_cpu = [json.loads((out / "proc" / f"agent-{r}.json").read_text())["resources"]
+                     ["cpu_s"] for r in range(agents)]
     timing = world["timing"]
+    per_tick = 1e3 / world["ticks"]
     return {"agents": agents, "ticks": world["ticks"],
             "ticks_per_s": world["ticks"] / world["loop_wall_s"],
             "ms_per_tick": 1e3 * world["loop_wall_s"] / world["ticks"],
             "barrier_median_ms": timing["barrier"]["median_ms"],
-            "barrier_p99_ms": timing["barrier"]["p99_ms"]}
+            "barrier_p99_ms": timing["barrier"]["p99_ms"],
+            "cpu_ms_per_tick": {"world": world["resources"]["cpu_s"] * per_tick,
+                                "supervisor": sup["resources"]["cpu_s"] * per_tick,
+                                "agent_mean": sum(agent_cpu) / agents * per_tick}}
 
 
 def main() -> None:
@@ -60,11 +67,13 @@ def main() -> None:
     a = p.parse_args()
     rows = [run(int(n), a.ticks, a.loss) for n in a.agents.split(",")]
     print(f"{'agents':>6} {'ticks/s':>9} {'ms/tick':>8} {'barrier med ms':>15} "
-          f"{'barrier p99 ms':>15} {'x real time':>12}")
+          f"{'barrier p99 ms':>15} {'x real time':>12}  CPU ms/tick world/sup/agent")
     for r in rows:
+        c = r["cpu_ms_per_tick"]
         print(f"{r['agents']:>6} {r['ticks_per_s']:>9.0f} {r['ms_per_tick']:>8.3f} "
               f"{r['barrier_median_ms']:>15.3f} {r['barrier_p99_ms']:>15.3f} "
-              f"{r['ticks_per_s'] * 0.032:>12.1f}")
+              f"{r['ticks_per_s'] * 0.032:>12.1f}  {c['world']:.2f} / {c['supervisor']:.2f}"
+              f" / {c['agent_mean']:.2f}")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
 
