@@ -1,6 +1,7 @@
 """``python -m agent --robot-id K``: run one robot's agent process of a RANT mission.
 
 Runs unchanged on another host: ``--connect tcp/HOST:PORT`` to the world's endpoint.
+``--robot-id`` may be repeated to host several robots in one process (sweeps).
 """
 
 from __future__ import annotations
@@ -16,14 +17,19 @@ from rant.lifecycle import install_signal_handlers
 def cli(argv: list[str] | None = None) -> int:
     """Parse flags, load config, run :func:`agent.process.main`."""
     parser = argparse.ArgumentParser(prog="python -m agent", description=__doc__)
-    parser.add_argument("--robot-id", type=int, required=True, help="this robot's id, 0..N-1")
+    parser.add_argument("--robot-id", type=int, action="append", required=True,
+                        help="this robot's id, 0..N-1 (repeat to host several robots)")
     add_common_args(parser)
     args = parser.parse_args(argv)
     cfg = load_or_exit(args.config, [*overrides_from_args(args), *args.set], parser.prog)
-    if not 0 <= args.robot_id < cfg.run.robots:
-        parser.error(f"--robot-id {args.robot_id} is outside 0..{cfg.run.robots - 1} "
-                     f"(run.robots = {cfg.run.robots})")
-    logging.basicConfig(level=logging.INFO, format=f"agent {args.robot_id}: %(message)s")
+    for rid in args.robot_id:
+        if not 0 <= rid < cfg.run.robots:
+            parser.error(f"--robot-id {rid} is outside 0..{cfg.run.robots - 1} "
+                         f"(run.robots = {cfg.run.robots})")
+    if len(set(args.robot_id)) != len(args.robot_id):
+        parser.error("--robot-id given twice for the same robot")
+    ids = ",".join(map(str, args.robot_id))
+    logging.basicConfig(level=logging.INFO, format=f"agent {ids}: %(message)s")
     install_signal_handlers()
     from agent.process import main
 

@@ -1,10 +1,14 @@
-"""The agent process: one robot's mind, seeing only its own body link and the radio.
+"""The agent process: robots' minds, each seeing only its own body link and the radio.
 
-Tick ``t``: wait for SENSORS(t) from the world, then for exactly ``n_down`` radio messages
-the supervisor sent in ``t-1`` (counted, so nothing is acted on before it is all here);
-step the brain; offer its radio messages to the lossy radio; publish WHEEL_CMD(t) to the
-world and supervisor (it carries n_up, the count of radio messages sent in t).
-Subscriptions are this robot's own keys only: never truth, never the field.
+Tick ``t`` of one robot: wait for SENSORS(t) from the world, then for exactly ``n_down``
+radio messages the supervisor sent it in ``t-1`` (counted, so nothing is acted on before
+it is all here); step the brain; offer its radio messages to the lossy radio; publish
+WHEEL_CMD(t) to world and supervisor (it carries n_up, the count of radio messages sent
+in t). Subscriptions are the robot's own keys only: never truth, never the field.
+
+One process normally hosts one robot (the paper's process-per-robot runtime). A host can
+also carry several robots over one session for sweeps (``run.agents_per_process``): each
+robot keeps its own mind, radio stream, counters and digest, so results are identical.
 """
 
 from __future__ import annotations
@@ -18,16 +22,7 @@ from typing import Any, Protocol
 from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import run_dir, run_id
-from rant.messages import (
-    Codec,
-    EnvState,
-    Hello,
-    RadioDown,
-    Ready,
-    Sensors,
-    Stop,
-    WheelCmd,
-)
+from rant.messages import Codec, EnvState, Hello, RadioDown, Ready, Sensors, Stop, WheelCmd
 from rant.radio import Counters, Radio, put, write_stats
 from rant.rng import stream
 from rant.transport import Deadline, Inbound, Node, make_config
@@ -45,58 +40,136 @@ class WorldGoneError(RuntimeError):
     """The world's liveliness token vanished: there is no clock any more."""
 
 
-class AgentProcess:
-    """State and steps of one agent's loop."""
+class AgentCore:
+    """One robot's side of the clock: buffers its inputs, steps its mind when t is complete."""
 
-    def __init__(self, cfg: Config, robot: int, node: Node, mind: Mind) -> None:
+    def __init__(self, cfg: Config, robot: int, node: Node, mind: Mind, codec: Codec) -> None:
         if not 0 <= robot < cfg.run.robots:
             raise ValueError(f"robot id {robot} outside 0..{cfg.run.robots - 1}")
         self.cfg = cfg
         self.robot = robot
-        self.node = node
         self.mind = mind
+        self.codec = codec
         self.keys = k = Keys(run_id(cfg))
-        self.codec = Codec(cfg.run.robots)
         self.counters = Counters()
+        self.invalid = 0
         self.radio = Radio(cfg.active_weather.radio_loss,
                            stream(cfg.run.seed, "agent", robot, "radio"), self.counters)
+        self.ticks: int | None = None  # next tick to handle; None until the first packet
+        self.first_tick: int | None = None
+        self.handled = 0  # ticks handled, each exactly once and in order by construction
+        self.duplicate_ticks = 0
+        self.down: dict[int, list[Any]] = defaultdict(list)
+        self.pending: dict[int, Sensors] = {}
+        self.overdue: Deadline | None = None  # set while waiting for counted radio messages
+        self.key_cmd = k.cmd(robot)
+        self.key_up = k.radio_up(robot)
+        self.pub_cmd = node.publisher(self.key_cmd, express=True)
+        self.pub_up = node.publisher(self.key_up)
+        self.pub_ready = node.publisher(k.ready("agent", robot))
+
+    def _decode(self, tp: object, payload: bytes) -> Any:
+        before = self.codec.invalid
+        msg = self.codec.decode(tp, payload, self.robot)
+        self.invalid += self.codec.invalid - before
+        return msg
+
+    def accept_sensors(self, payload: bytes) -> None:
+        """Buffer a SENSORS packet (the world never sends a tick twice: count if it did)."""
+        msg = self._decode(Sensors, payload)
+        if not isinstance(msg, Sensors):
+            return
+        if (self.ticks is not None and msg.tick < self.ticks) or msg.tick in self.pending:
+            self.duplicate_ticks += 1
+        else:
+            self.pending[msg.tick] = msg
+
+    def accept_down(self, payload: bytes) -> None:
+        """Buffer a radio-down message by the tick the supervisor sent it in."""
+        msg = self._decode(RadioDown, payload)
+        if msg is not None and (self.ticks is None or msg.tick >= self.ticks - 1):
+            self.down[msg.tick].append(msg)
+
+    def ready(self) -> bool:
+        """True when tick ``ticks`` can be stepped: its packet and every counted message."""
+        if self.ticks is None:
+            if not self.pending:
+                return False
+            # A robot (re)joining a run in progress starts at the world's current tick.
+            self.ticks = self.first_tick = min(self.pending)
+        sensors = self.pending.get(self.ticks)
+        if sensors is None:
+            return False
+        if len(self.down.get(self.ticks - 1, ())) >= sensors.n_down:
+            self.overdue = None
+            return True
+        if self.overdue is None:
+            self.overdue = Deadline(self.cfg.clock.message_timeout_s)
+        if self.overdue.expired():
+            missing = sensors.n_down - len(self.down.get(self.ticks - 1, ()))
+            self.counters.lost_in_transit += missing
+            log.warning("robot %d tick %d: %d radio messages never arrived",
+                        self.robot, self.ticks, missing)
+            self.overdue = None
+            return True
+        return False
+
+    def step(self, env: EnvState | None) -> None:
+        """Step the mind on the complete tick and publish its outputs."""
+        assert self.ticks is not None
+        t = self.ticks
+        sensors = self.pending.pop(t)
+        out = self.mind.step(sensors, self.down.pop(t - 1, []), env)
+        n_up = 0
+        for msg in out.radio_out:
+            n_up += self.radio.send(self.pub_up, self.key_up, msg)
+        put(self.pub_cmd, self.key_cmd,
+            WheelCmd(tick=t, robot=self.robot, left=float(out.left), right=float(out.right),
+                     n_up=n_up), self.counters)
+        self.ticks = t + 1
+        self.handled += 1
+
+    def stats(self) -> dict[str, object]:
+        """The robot's facts of the run."""
+        return {"role": "agent", "robot": self.robot, "ticks": self.ticks or 0,
+                "first_tick": self.first_tick, "ticks_handled": self.handled,
+                "duplicate_ticks": self.duplicate_ticks,
+                **self.counters.as_dict(), "invalid": self.invalid}
+
+
+class AgentHost:
+    """The loop of an agent process: one session, one inbox, one or more robot cores."""
+
+    def __init__(self, cfg: Config, robots: Sequence[int], node: Node,
+                 minds: dict[int, Mind]) -> None:
+        self.cfg = cfg
+        self.node = node
+        self.keys = k = Keys(run_id(cfg))
+        self.codec = Codec(cfg.run.robots)
+        self.cores = {r: AgentCore(cfg, r, node, minds[r], self.codec) for r in robots}
         self.env: EnvState | None = None
         self.heard_world = False
         self.heard_supervisor = False
         self.stop: Stop | None = None
         self.world_alive = True
-        self.ticks = 0
-        self.first_tick: int | None = None
-        self.handled = 0  # ticks handled, each exactly once and in order by construction
-        self.duplicate_ticks = 0
-        self.down: dict[int, list[Any]] = defaultdict(list)
-        self.pending_sensors: dict[int, Sensors] = {}
-        self.pub_cmd = node.publisher(k.cmd(robot), express=True)
-        self.pub_up = node.publisher(k.radio_up(robot))
-        self.pub_ready = node.publisher(k.ready("agent", robot))
         # Declaration order matters: data keys first, hellos last, so hearing a hello
         # implies the data subscriptions were announced before it on the same link.
-        node.subscribe(k.sensors(robot), "sensors")
-        node.subscribe(k.radio_down(robot), "down")
+        for r in robots:
+            node.subscribe(k.sensors(r), f"sensors/{r}")
+            node.subscribe(k.radio_down(r), f"down/{r}")
         node.subscribe(k.stop(), "stop")
         node.subscribe(k.env(), "env")
         node.watch_alive(k.alive("world"))
         node.subscribe(f"{k.root}/clock/hello/*", "hello")
-        node.declare_alive(k.alive("agent", robot))
+        for r in robots:
+            node.declare_alive(k.alive("agent", r))
 
     def _handle(self, item: Inbound) -> None:
-        topic = item.topic
+        topic, _, robot = item.topic.partition("/")
         if topic == "sensors":
-            msg = self.codec.decode(Sensors, item.payload, self.robot)
-            if isinstance(msg, Sensors):
-                if msg.tick < self.ticks or msg.tick in self.pending_sensors:
-                    self.duplicate_ticks += 1  # the world never sends a tick twice
-                else:
-                    self.pending_sensors[msg.tick] = msg
+            self.cores[int(robot)].accept_sensors(item.payload)
         elif topic == "down":
-            msg = self.codec.decode(RadioDown, item.payload, self.robot)
-            if msg is not None and msg.tick >= self.ticks - 1:  # type: ignore[attr-defined]
-                self.down[msg.tick].append(msg)  # type: ignore[attr-defined]
+            self.cores[int(robot)].accept_down(item.payload)
         elif topic == "hello":
             msg = self.codec.decode(Hello, item.payload)
             if isinstance(msg, Hello):
@@ -105,7 +178,8 @@ class AgentProcess:
                 else:
                     self.heard_supervisor = True
                 if self.heard_world and self.heard_supervisor and self.env is not None:
-                    put(self.pub_ready, "", Ready(role="agent", id=self.robot))
+                    for core in self.cores.values():
+                        put(core.pub_ready, "", Ready(role="agent", id=core.robot))
         elif topic == "env":
             msg = self.codec.decode(EnvState, item.payload)
             if isinstance(msg, EnvState):
@@ -117,72 +191,39 @@ class AgentProcess:
         elif topic == "alive" and not item.alive:
             self.world_alive = False
 
-    def _wait(self, done: Callable[[], bool], timeout: float | None) -> bool:
-        """Handle inbound samples until ``done()`` or timeout; False on timeout."""
-        deadline = Deadline(timeout) if timeout is not None else None
-        while not done():
-            if self.stop is not None:
-                return False
+    def run(self) -> None:
+        """Join the run, then step every core whenever its tick is complete, until STOP."""
+        startup = Deadline(self.cfg.clock.startup_timeout_s)
+        cores = list(self.cores.values())
+        while self.stop is None:
             if not self.world_alive:
                 raise WorldGoneError("world disappeared")
-            wait = 0.5 if deadline is None else min(0.5, deadline.left())
-            item = self.node.next(wait)
-            if item is not None:
+            item = self.node.next(0.5)
+            if item is None:
+                if all(c.ticks is None for c in cores) and startup.expired():
+                    raise TimeoutError("no tick from the world within the startup timeout")
+            else:
                 self._handle(item)
-            elif deadline is not None and deadline.expired():
-                return done()
-        return True
+                for more in self.node.drain():
+                    self._handle(more)
+            for core in cores:
+                while core.ready():
+                    core.step(self.env)
 
-    def step_tick(self) -> bool:
-        """Run one tick; False when the run is over."""
-        t = self.ticks
-        if not self._wait(lambda: t in self.pending_sensors, None):
-            return False
-        sensors = self.pending_sensors.pop(t)
-        if sensors.n_down and not self._wait(
-                lambda: len(self.down.get(t - 1, ())) >= sensors.n_down,
-                self.cfg.clock.message_timeout_s):
-            if self.stop is not None:
-                return False
-            missing = sensors.n_down - len(self.down.get(t - 1, ()))
-            self.counters.lost_in_transit += missing
-            log.warning("robot %d tick %d: %d radio messages never arrived",
-                        self.robot, t, missing)
-        radio_in = self.down.pop(t - 1, [])
-        out = self.mind.step(sensors, radio_in, self.env)
-        n_up = 0
-        for msg in out.radio_out:
-            n_up += self.radio.send(self.pub_up, self.keys.radio_up(self.robot), msg)
-        put(self.pub_cmd, self.keys.cmd(self.robot),
-            WheelCmd(tick=t, robot=self.robot, left=float(out.left), right=float(out.right),
-                     n_up=n_up), self.counters)
-        self.ticks = t + 1
-        self.handled += 1
-        return True
-
-    def run(self) -> None:
-        """Join the run, then tick until STOP."""
-        if not self._wait(lambda: bool(self.pending_sensors), self.cfg.clock.startup_timeout_s):
-            if self.stop is None:
-                raise TimeoutError("no tick from the world within the startup timeout")
-            return
-        # A robot (re)joining a run in progress starts at the world's current tick.
-        self.ticks = min(self.pending_sensors)
-        self.first_tick = self.ticks
-        while self.step_tick():
-            pass
-
-    def stats(self) -> dict[str, object]:
-        """The agent's facts of the run."""
-        return {"role": "agent", "robot": self.robot, "ticks": self.ticks,
-                "first_tick": self.first_tick, "ticks_handled": self.handled,
-                "duplicate_ticks": self.duplicate_ticks,
-                **self.counters.as_dict(), "invalid": self.codec.invalid}
+    def stats(self) -> dict[int, dict[str, object]]:
+        """Per-robot facts of the run (codec-level invalid input is shared: counted once)."""
+        out = {r: c.stats() for r, c in self.cores.items()}
+        shared = self.codec.invalid - sum(c.invalid for c in self.cores.values())
+        first = min(out)
+        out[first]["invalid"] = int(out[first]["invalid"]) + shared  # type: ignore[call-overload]
+        return out
 
 
-def main(cfg: Config, robot: int, listen: Sequence[str] = (), connect: Sequence[str] = (),
+def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
+         connect: Sequence[str] = (),
          mind_factory: Callable[[Config, int], Mind] | None = None) -> int:
-    """Run agent ``robot`` for one mission; returns a process exit code."""
+    """Run agent ``robot`` (or several robots in one process); returns an exit code."""
+    robots = [robot] if isinstance(robot, int) else list(robot)
     out = run_dir(cfg)
     if mind_factory is None:
         from agent.brain import Brain
@@ -190,25 +231,28 @@ def main(cfg: Config, robot: int, listen: Sequence[str] = (), connect: Sequence[
         def mind_factory(c: Config, r: int) -> Mind:
             return Brain(c, r, c.run.seed)
 
-    mind = mind_factory(cfg, robot)
+    minds = {r: mind_factory(cfg, r) for r in robots}
     code = 0
     t0 = time.monotonic()
+    name = ",".join(map(str, robots))
     with Node(make_config(cfg.transport, listen, connect)) as node:
-        proc = AgentProcess(cfg, robot, node, mind)
+        host = AgentHost(cfg, robots, node, minds)
         try:
-            proc.run()
+            host.run()
         except KeyboardInterrupt:
             code = 130
         except WorldGoneError as exc:
-            log.error("robot %d: %s", robot, exc)
+            log.error("robot %s: %s", name, exc)
             code = 4
         except TimeoutError as exc:
-            log.error("robot %d: %s", robot, exc)
+            log.error("robot %s: %s", name, exc)
             code = 3
         finally:
-            save = getattr(mind, "save", None)
-            if save is not None:
-                save(out / f"agent_{robot}")
-            write_stats(out / "proc" / f"agent-{robot}.json",
-                        {**proc.stats(), "wall_time_s": time.monotonic() - t0})
+            wall = time.monotonic() - t0
+            for r, stats in host.stats().items():
+                save = getattr(minds[r], "save", None)
+                if save is not None:
+                    save(out / f"agent_{r}")
+                write_stats(out / "proc" / f"agent-{r}.json",
+                            {**stats, "wall_time_s": wall, "hosted_with": robots})
     return code

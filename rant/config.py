@@ -40,6 +40,7 @@ class RunSection:
     coordination: bool
     run_id: str
     out: str
+    agents_per_process: int
 
 
 @dataclass(frozen=True)
@@ -439,6 +440,8 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
 
     if not 1 <= cfg.run.robots <= 500:
         fail("run.robots", f"must be between 1 and 500, got {cfg.run.robots}")
+    if cfg.run.agents_per_process < 1:
+        fail("run.agents_per_process", "must be at least 1")
     if cfg.run.duration_s <= 0:
         fail("run.duration_s", "must be positive")
     if cfg.run.seed < 0:

@@ -280,8 +280,12 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
                          f"  python -m agent --robot-id K --run-id {cfg.run.run_id} "
                          f"--set run.robots={cfg.run.robots} {' '.join(agent_flags)}\n")
         else:
-            for r in range(cfg.run.robots):
-                mission.spawn(f"agent-{r}", "agent", ["--robot-id", str(r), *agent_flags])
+            per = cfg.run.agents_per_process
+            for first in range(0, cfg.run.robots, per):
+                ids = list(range(first, min(first + per, cfg.run.robots)))
+                name = f"agent-{first}" if per == 1 else f"agents-{ids[0]}-{ids[-1]}"
+                id_flags = [a for r in ids for a in ("--robot-id", str(r))]
+                mission.spawn(name, "agent", [*id_flags, *agent_flags])
         _watch(mission, cfg, topo, progress)
     except KeyboardInterrupt:
         interrupted = True

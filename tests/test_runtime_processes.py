@@ -149,3 +149,15 @@ def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path) -> Non
     per = res["messages"]["per_process"]
     for name in ["world", "supervisor", *(f"agent-{r}" for r in range(robots))]:
         assert per[name]["invalid"] > 0, f"{name} saw no invalid input"
+
+
+def test_agents_sharing_a_process_give_the_same_results(tmp_path: Path) -> None:
+    common = ("run.robots=4", "run.duration_s=9.6", "run.seed=5", 'run.weather="rain"')
+    solo = run_mission(_cfg(tmp_path / "solo", *common), quiet=True)
+    shared = run_mission(_cfg(tmp_path / "shared", *common, "run.agents_per_process=4"),
+                         quiet=True)
+    assert solo["messages"]["per_process"] == shared["messages"]["per_process"]
+    assert solo["messages"]["dropped"] > 0
+    for res in (solo, shared):
+        res.pop("wall_time_s")
+    assert solo == shared

@@ -107,6 +107,7 @@ class WorldProcess:
         self.pub_stop = node.publisher(k.stop())
         self.pub_progress = node.publisher(k.progress())
         self.timing = TickTiming()
+        self.readings: list[Any] | None = None  # sensed ahead, while the supervisor works
         self.loop_started: float | None = None
         self.truth = np.full((3, self.n, self.total_ticks), np.nan)
         node.subscribe(k.cmd("*"), "cmd")
@@ -188,7 +189,8 @@ class WorldProcess:
         """Run one full tick of the barrier."""
         t = self.tick
         c0 = time.perf_counter()
-        readings = self.sim.sense(t)
+        readings = self.readings if self.readings is not None else self.sim.sense(t)
+        self.readings = None
         c1 = time.perf_counter()
         live = sorted(self.live)
         put(self.pub_tick, self.keys.tick(), TickStart(tick=t, live=live), self.counters)
@@ -206,14 +208,42 @@ class WorldProcess:
             gps = None if rd.gps is None else [float(rd.gps[0]), float(rd.gps[1])]
             pose = self.sim.true_pose(r) if oracle else None
             msg = Sensors(tick=t, robot=r, enc_l=float(rd.enc_l), enc_r=float(rd.enc_r),
-                          compass=float(rd.compass), ir=[float(v) for v in rd.ir],
+                          compass=float(rd.compass), ir=rd.ir.tolist(),
                           n_down=self.n_down[r], gps=gps,
                           truth=None if pose is None else [float(v) for v in pose])
             put(self.pub_sensors[r], self.keys.sensors(r), msg, self.counters)
         c2 = time.perf_counter()
         waiting: dict[str, Any] = {"cmd": {}, "sdone": None}
+        self._wait(waiting, lambda: all(r in waiting["cmd"] for r in self.live), t)
+        c3 = time.perf_counter()
+        for r in sorted(waiting["cmd"]):
+            cmd = waiting["cmd"][r]
+            self.sim.set_wheels(r, cmd.left, cmd.right)
+        # Physics and the next tick's sensing overlap with the supervisor's work on t: they
+        # depend only on the commands, and SENSORS(t+1) is not sent before its done(t).
+        self.sim.step()
+        c4 = time.perf_counter()
+        self.readings = self.sim.sense(t + 1)
+        c5 = time.perf_counter()
+        self._wait(waiting, lambda: waiting["sdone"] is not None, t)
+        c6 = time.perf_counter()
+        sdone: SupervisorDone = waiting["sdone"]
+        self.n_down = list(sdone.n_down)
+        self.hotspots = sdone.hotspots
+        self.timing.add(sense=(c1 - c0) + (c5 - c4), publish=c2 - c1,
+                        barrier=(c3 - c2) + (c6 - c5), step=c4 - c3)
+        self.tick = t + 1
+        if sdone.stop:
+            self.stop_reason = sdone.stop
+        elif self.tick >= self.total_ticks:
+            self.stop_reason = "time_limit"
+        if self.pending_join:
+            self._admit()
+
+    def _wait(self, waiting: dict[str, Any], complete: Callable[[], bool], t: int) -> None:
+        """Handle inbound samples until ``complete()``; warn while it stalls."""
         stall = Deadline(self.cfg.clock.message_timeout_s)
-        while waiting["sdone"] is None or any(r not in waiting["cmd"] for r in self.live):
+        while not complete():
             item = self.node.next(1.0)
             if item is not None:
                 self._handle(item, waiting)
@@ -224,23 +254,6 @@ class WorldProcess:
                 stall = Deadline(self.cfg.clock.message_timeout_s)
             if not self.supervisor_alive and waiting["sdone"] is None:
                 raise SupervisorLostError(f"supervisor lost at tick {t}")
-        c3 = time.perf_counter()
-        for r in sorted(waiting["cmd"]):
-            cmd = waiting["cmd"][r]
-            self.sim.set_wheels(r, cmd.left, cmd.right)
-        sdone: SupervisorDone = waiting["sdone"]
-        self.n_down = list(sdone.n_down)
-        self.hotspots = sdone.hotspots
-        self.sim.step()
-        c4 = time.perf_counter()
-        self.timing.add(sense=c1 - c0, publish=c2 - c1, barrier=c3 - c2, step=c4 - c3)
-        self.tick = t + 1
-        if sdone.stop:
-            self.stop_reason = sdone.stop
-        elif self.tick >= self.total_ticks:
-            self.stop_reason = "time_limit"
-        if self.pending_join:
-            self._admit()
 
     def run(self, on_tick: Callable[[int], None] | None = None) -> str:
         """Join, then tick until a stop condition; returns the stop reason."""
