@@ -83,12 +83,39 @@ def angle_diff(a: float, b: float) -> float:
 
 
 @dataclass
+class _Survey:
+    """Spiral around a found centre before it is claimed (BLOB's local search)."""
+
+    cx: float
+    cy: float
+    since_s: float
+    direction: float = 0.0  # +1 clockwise (theta grows), -1 counter-clockwise; 0 = not set
+    last_phi: float | None = None
+    turned_rad: float = 0.0  # angle swept around the centre, in the spiral's direction
+    wsum: float = 0.0  # richness-weighted sums of the survey's samples: their centroid
+    wx: float = 0.0
+    wy: float = 0.0
+
+    def add(self, s: Sample, floor: float) -> None:
+        """Weigh a sample by how far its richness rises above ``floor``."""
+        w = max(0.0, s.r - floor)
+        self.wsum, self.wx, self.wy = self.wsum + w, self.wx + w * s.x, self.wy + w * s.y
+
+    def claim(self) -> tuple[float, float]:
+        """Where the blob centre is: the weighted centroid, else the spiral's centre."""
+        if self.wsum <= 0.0:
+            return self.cx, self.cy
+        return self.wx / self.wsum, self.wy / self.wsum
+
+
+@dataclass
 class _Blob:
     best: Sample
     since_s: float
     low_run: int = 0
     stall: int = 0
     last_r: float = 0.0
+    survey: _Survey | None = None
 
 
 @dataclass
@@ -139,6 +166,8 @@ class Fsm:
         bullseye = None
         for s in samples:
             bullseye = self._on_sample(t, s, pose) or bullseye
+        if self.mode == BLOB and self._blob is not None and self._blob.survey is not None:
+            bullseye = self._maybe_end_survey(t, pose) or bullseye
         if self.mode == RECOVER:
             self._maybe_end_recover(t, pose)
         if self._check_stuck(t, moved_pose or pose, ir):
@@ -166,6 +195,13 @@ class Fsm:
             return None
         b = self._blob
         b.last_r = s.r
+        if s.blocked:  # the supervisor has validated this blob: nothing left to claim
+            return self._leave_blob(t, pose, announce=False)
+        if b.survey is not None:  # spiral in progress: only its end or timeout stops it
+            if s.r > b.best.r:
+                b.best = s
+            b.survey.add(s, self.p.blob_enter_val)
+            return None
         b.low_run = b.low_run + 1 if s.r < self.p.blob_exit_val else 0
         near = math.hypot(s.x - b.best.x, s.y - b.best.y) <= self.p.blob_reach_m
         if s.r > b.best.r + self.p.bullseye_improve_eps:
@@ -176,7 +212,10 @@ class Fsm:
             if near:
                 b.stall += 1
         if b.best.r >= self.p.bullseye_min_val and b.stall >= self.p.bullseye_patience:
-            return self._leave_blob(t, pose, announce=True)
+            if self.p.survey_radius_m <= 0.0:
+                return self._leave_blob(t, pose, announce=True)
+            b.survey = _Survey(b.best.x, b.best.y, since_s=t)
+            return None
         if b.low_run >= self.p.blob_exit_count or t - b.since_s >= self.p.blob_timeout_s:
             return self._leave_blob(t, pose, announce=b.best.r >= self.p.bullseye_min_val)
         return None
@@ -192,7 +231,8 @@ class Fsm:
                     announce: bool) -> tuple[float, float] | None:
         """Forbid the blob centre, enter RECOVER; the centre if it is to be announced."""
         assert self._blob is not None
-        c = (self._blob.best.x, self._blob.best.y)
+        sv = self._blob.survey
+        c = sv.claim() if sv is not None else (self._blob.best.x, self._blob.best.y)
         self.forbidden.append(Disc(c[0], c[1], self.p.forbid_radius_m))
         self._blob = None
         self.mode = RECOVER
@@ -201,6 +241,29 @@ class Fsm:
         if announce:
             self.bullseyes.append(c)
             return c
+        return None
+
+    def _survey_target_m(self, sv: _Survey) -> float:
+        """Radius the spiral should be at now: one pitch further out per full turn."""
+        p = self.p
+        return 0.5 * p.survey_pitch_m + p.survey_pitch_m * sv.turned_rad / (2.0 * math.pi)
+
+    def _maybe_end_survey(self, t: float, pose: Pose | None) -> tuple[float, float] | None:
+        """Track the angle swept around the centre; claim it once the spiral is complete."""
+        assert self._blob is not None and self._blob.survey is not None
+        sv = self._blob.survey
+        if pose is not None:
+            dx, dy = pose.x - sv.cx, pose.y - sv.cy
+            if math.hypot(dx, dy) > 1e-6:
+                phi = bearing(dx, dy)
+                if sv.direction == 0.0:  # turn the way the robot already faces
+                    sv.direction = 1.0 if angle_diff(pose.theta, phi) >= 0.0 else -1.0
+                if sv.last_phi is not None:
+                    sv.turned_rad += max(0.0, sv.direction * angle_diff(phi, sv.last_phi))
+                sv.last_phi = phi
+        done = self._survey_target_m(sv) >= self.p.survey_radius_m
+        if done or t - sv.since_s >= self.p.survey_timeout_s:
+            return self._leave_blob(t, pose, announce=True)
         return None
 
     def _maybe_end_recover(self, t: float, pose: Pose | None) -> None:
@@ -308,6 +371,8 @@ class Fsm:
         """Track the best point, or climb the gradient once on it; slow with heading error."""
         assert self._blob is not None
         b, p = self._blob, self.p
+        if b.survey is not None:
+            return self._survey_cmd(pose, ir, weather)
         dx, dy = b.best.x - pose.x, b.best.y - pose.y
         gain = p.blob_heading_gain_radps * weather.gradient_gain
         if b.last_r < p.blob_enter_val:  # edge escape: head back in, harder
@@ -323,6 +388,27 @@ class Fsm:
         w = gain * self._steer(err) + w_obs
         slow = max(p.blob_min_speed_frac, math.cos(err))
         return p.blob_speed_mps * weather.speed_factor * slow * scale, self._clip_w(w)
+
+    def _survey_cmd(self, pose: Pose, ir: IrArcs, weather: Weather) -> tuple[float, float]:
+        """Follow an outward spiral around the centre: tangent plus radial correction."""
+        assert self._blob is not None and self._blob.survey is not None
+        sv, p = self._blob.survey, self.p
+        dx, dy = pose.x - sv.cx, pose.y - sv.cy
+        rho = math.hypot(dx, dy)
+        v = p.survey_speed_mps * weather.speed_factor
+        d = sv.direction if sv.direction != 0.0 else 1.0
+        if rho < 1e-6:
+            target, ff = pose.theta, 0.0
+        else:
+            phi = bearing(dx, dy)
+            off = math.atan((rho - self._survey_target_m(sv)) / p.survey_lookahead_m)
+            target = phi + d * (0.5 * math.pi + off)  # off > 0 (outside): turn inwards
+            ff = d * v / max(rho, p.survey_pitch_m)  # turn rate of the circle itself
+        err = angle_diff(target, pose.theta)
+        w_obs, scale, _ = self._obstacle(ir)
+        w = ff + p.blob_heading_gain_radps * weather.gradient_gain * self._steer(err) + w_obs
+        slow = max(p.blob_min_speed_frac, math.cos(err))
+        return v * slow * scale, self._clip_w(w)
 
     # ------------------------------------------------------------------ unstuck
 

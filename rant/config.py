@@ -206,6 +206,11 @@ class FSMSection:
     bullseye_min_val: float
     bullseye_patience: int
     bullseye_improve_eps: float
+    survey_radius_m: float
+    survey_pitch_m: float
+    survey_speed_mps: float
+    survey_lookahead_m: float
+    survey_timeout_s: float
     unstuck_reverse_s: float
     unstuck_reverse_mps: float
     unstuck_turn_s: float

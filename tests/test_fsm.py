@@ -83,7 +83,8 @@ def test_leaves_blob_after_exit_run_into_recover_and_forbids(cfg: Config) -> Non
 
 
 def test_bullseye_on_a_plateau_then_recover_until_min_distance(cfg: Config) -> None:
-    """Near the best point without improvement -> BULLSEYE there, then RECOVER drives off."""
+    """Survey off: near the best point without improvement -> BULLSEYE there, RECOVER."""
+    cfg = with_overrides(cfg, ["agent.fsm.survey_radius_m=0.0"])
     p = cfg.agent.fsm
     fsm, clock = make_fsm(cfg), Clock(0.032)
     pose = Pose(-1.0, 2.0, 0.0)
@@ -99,6 +100,63 @@ def test_bullseye_on_a_plateau_then_recover_until_min_distance(cfg: Config) -> N
     assert fsm.mode == RECOVER
     fsm.step(clock(), Pose(-1.0, 2.0 + 1.01 * p.recover_min_dist_m, 0.0), CLEAR, [], W)
     assert fsm.mode == EXPLORE
+
+
+def _peak(cx: float, cy: float, x: float, y: float) -> float:
+    """A blob-like Gaussian of sigma 0.6 m and peak 1 at (cx, cy)."""
+    return math.exp(-((x - cx) ** 2 + (y - cy) ** 2) / (2 * 0.6 ** 2))
+
+
+def _on_plateau(fsm: Fsm, clock: Clock, pose: Pose) -> None:
+    """Meet the bullseye criterion at ``pose``: a high best value that stops improving."""
+    fsm.step(clock(), pose, CLEAR, [sample(pose.x, pose.y, 0.9)], W)
+    for _ in range(fsm.p.bullseye_patience):
+        assert fsm.step(clock(), pose, CLEAR, [sample(pose.x, pose.y + 0.05, 0.88)],
+                        W).bullseye is None
+
+
+def test_peak_starts_a_spiral_survey_and_claims_its_weighted_centre(cfg: Config) -> None:
+    """On a peak the robot spirals out to survey_radius_m sampling the blob, then claims
+    the richness-weighted centre of its samples (pulled towards the true centre)."""
+    p = cfg.agent.fsm
+    dt, period = 0.032, 16
+    fsm, clock = make_fsm(cfg), Clock(dt)
+    pose = Pose(1.0, 1.0, 0.3)
+    _on_plateau(fsm, clock, pose)
+    assert fsm.mode == BLOB
+    true_c = (1.15, 0.9)  # the survey starts 0.18 m from the true centre
+    bull, radii, k = None, [], 0
+    while bull is None and k < int(p.survey_timeout_s / dt):
+        k += 1
+        samples = ([sample(pose.x, pose.y, _peak(*true_c, pose.x, pose.y))]
+                   if k % period == 0 else [])
+        cmd = fsm.step(clock(), pose, CLEAR, samples, W)
+        bull = cmd.bullseye
+        assert cmd.mode == BLOB or bull is not None
+        th = pose.theta + cmd.w * dt
+        pose = Pose(pose.x + cmd.v * dt * math.sin(th), pose.y + cmd.v * dt * math.cos(th), th)
+        radii.append(math.hypot(pose.x - 1.0, pose.y - 1.0))
+    assert bull is not None and fsm.mode == RECOVER
+    t_survey = k * dt
+    assert t_survey < 0.8 * p.survey_timeout_s  # finished by geometry, not by the timeout
+    assert max(radii) == pytest.approx(p.survey_radius_m, abs=0.1)
+    # the spiral fills the disc: rings every pitch, so every 0.2 m annulus is visited
+    hist = np.histogram(radii, bins=np.arange(0.0, p.survey_radius_m, 0.2))[0]
+    assert (hist > 0).all()
+    err_start = math.hypot(1.0 - true_c[0], 1.0 - true_c[1])
+    assert math.hypot(bull[0] - true_c[0], bull[1] - true_c[1]) < err_start
+    assert fsm.forbidden[-1].x == bull[0] and fsm.forbidden[-1].y == bull[1]
+
+
+def test_blocked_sample_ends_the_survey_without_a_claim(cfg: Config) -> None:
+    """Another robot's validated claim (blocked response) ends BLOB at once, no BULLSEYE."""
+    fsm, clock = make_fsm(cfg), Clock(0.032)
+    pose = Pose(1.0, 1.0, 0.0)
+    _on_plateau(fsm, clock, pose)
+    assert fsm.mode == BLOB
+    blocked = Sample(1.0, 1.1, 0.0, 0.0, 0.0, blocked=True)
+    cmd = fsm.step(clock(), pose, CLEAR, [blocked], W)
+    assert cmd.bullseye is None and fsm.mode == RECOVER and fsm.bullseyes == []
 
 
 def test_recover_times_out(cfg: Config) -> None:
