@@ -235,7 +235,7 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
     code = 0
     t0 = time.monotonic()
     name = ",".join(map(str, robots))
-    with Node(make_config(cfg.transport, listen, connect)) as node:
+    with Node(make_config(cfg.transport, listen, connect, f"agent-{robots[0]}")) as node:
         host = AgentHost(cfg, robots, node, minds)
         try:
             host.run()

@@ -45,7 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="run folder (default runs/<run_id>/)")
     p.add_argument("--run-id", help="key prefix rant/<run_id>/ (default: generated)")
     p.add_argument("--listen", metavar="ENDPOINT",
-                   help="world's Zenoh listen endpoint (default tcp/127.0.0.1:<free>)")
+                   help="world's Zenoh listen endpoint, e.g. tcp/0.0.0.0:7447 for agents on "
+                        "other hosts; the supervisor listens on the same host at port+1 "
+                        "(default: two free loopback ports)")
     p.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
                    help="extra endpoint every process connects to (e.g. a zenohd router)")
     p.add_argument("--config", metavar="FILE", help="TOML file laid over the defaults")
@@ -221,7 +223,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
 
     keys = Keys(run_id(cfg))
     codec = Codec(cfg.run.robots)
-    with Node(make_config(cfg.transport, [], [topo.world])) as node:
+    with Node(make_config(cfg.transport, [], [topo.world_local], "observer")) as node:
         node.subscribe(keys.progress(), "progress")
         world = mission.get("world")
         supervisor = mission.get("supervisor")
@@ -261,7 +263,8 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
     out = Path(cfg.run.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(cfg.to_toml())
-    topo = Topology(world_listen or free_tcp_endpoint(), free_tcp_endpoint())
+    topo = (Topology.from_listen(world_listen) if world_listen
+            else Topology(free_tcp_endpoint(), free_tcp_endpoint()))
     write_json_atomic(out / "endpoints.json", {"world": topo.world,
                                                "supervisor": topo.supervisor})
     mission = Mission(cfg, out)
@@ -272,13 +275,16 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
     progress = Progress(stream, quiet)
     try:
         mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
-        mission.spawn("supervisor", "supervisor",
-                      ["--listen", topo.supervisor, "--connect", topo.world, *extra_connect])
-        agent_flags = ["--connect", topo.world, "--connect", topo.supervisor, *extra_connect]
+        mission.spawn("supervisor", "supervisor", ["--listen", topo.supervisor, "--connect",
+                                                   topo.world_local, *extra_connect])
+        agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
+                       *extra_connect]
         if no_agents:
-            stream.write("world and supervisor are up; start each agent K with:\n"
-                         f"  python -m agent --robot-id K --run-id {cfg.run.run_id} "
-                         f"--set run.robots={cfg.run.robots} {' '.join(agent_flags)}\n")
+            remote = ["--connect", topo.world, "--connect", topo.supervisor]
+            stream.write("world and supervisor are up; start each agent K (on any host, with"
+                         f" HOST for 0.0.0.0) with:\n  python -m agent --robot-id K "
+                         f"--config {out / 'config.toml'} {' '.join(remote)}\n")
+            stream.flush()
         else:
             per = cfg.run.agents_per_process
             for first in range(0, cfg.run.robots, per):
@@ -319,6 +325,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--radio-loss must be in [0, 1), got {args.radio_loss}")
     if args.robots is not None and args.robots < 1:
         parser.error(f"--robots must be at least 1, got {args.robots}")
+    if args.listen:
+        try:
+            Topology.from_listen(args.listen)
+        except ValueError as exc:
+            parser.error(str(exc))
     cfg = resolve(load_or_exit(args.config, overrides_from(args), parser.prog), args.radio_loss)
     _interrupt_on_sigterm()
     try:

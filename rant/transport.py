@@ -40,13 +40,20 @@ def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     return f"tcp/{host}:{port}"
 
 
+def zenoh_config_path(transport: TransportSection, role: str) -> str:
+    """The json5 file for ``role``: ``{role}`` in ``transport.zenoh_config`` is replaced.
+
+    Roles are ``world``, ``supervisor``, ``agent-K`` and ``observer``, so one pattern such
+    as ``secure/{role}.json5`` gives every process its own credentials and ACL.
+    """
+    return transport.zenoh_config.replace("{role}", role) if transport.zenoh_config else ""
+
+
 def make_config(transport: TransportSection, listen: Sequence[str] = (),
-                connect: Sequence[str] = ()) -> zenoh.Config:
+                connect: Sequence[str] = (), role: str = "observer") -> zenoh.Config:
     """Zenoh config: the user's json5 file (if any) with our mode, endpoints and lease on top."""
-    if transport.zenoh_config:
-        conf = zenoh.Config.from_file(transport.zenoh_config)
-    else:
-        conf = zenoh.Config()
+    path = zenoh_config_path(transport, role)
+    conf = zenoh.Config.from_file(path) if path else zenoh.Config()
     conf.insert_json5("mode", json.dumps(transport.mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
     # No gossip either: links are exactly the ones the topology asks for. With gossip on,
@@ -57,7 +64,7 @@ def make_config(transport: TransportSection, listen: Sequence[str] = (),
     conf.insert_json5("transport/link/tx/keep_alive", "4")
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    elif not transport.zenoh_config:
+    elif not path:
         conf.insert_json5("listen/endpoints", "[]")
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))

@@ -241,7 +241,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     judge = judge_factory(cfg)
     code = 0
     t0 = time.monotonic()
-    with Node(make_config(cfg.transport, listen, connect)) as node:
+    with Node(make_config(cfg.transport, listen, connect, "supervisor")) as node:
         proc = SupervisorProcess(cfg, node, judge)
         try:
             proc.run()

@@ -317,7 +317,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
 
     sim = sim_factory(cfg)
     t0 = time.monotonic()
-    with Node(make_config(cfg.transport, listen, connect)) as node:
+    with Node(make_config(cfg.transport, listen, connect, "world")) as node:
         proc = WorldProcess(cfg, node, sim)
         code = 0
         try:
