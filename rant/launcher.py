@@ -238,9 +238,11 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                     progress.show(msg.tick, msg.total, msg.live, msg.hotspots,
                                   cfg.clock.period_s)
             if not started:
+                # An error exit (bad config, import error, timeout) before the first tick is
+                # a failed start. Death by a signal is a fault the run itself survives.
                 for c in mission.children:
                     code = c.proc.poll()
-                    if code not in (None, 0):
+                    if code is not None and code > 0:
                         raise LaunchError(
                             f"{c.name} failed to start (exit code {code}); see {c.log}")
             if supervisor.proc.poll() not in (None, 0):

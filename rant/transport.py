@@ -68,6 +68,10 @@ def make_config(transport: TransportSection, listen: Sequence[str] = (),
         conf.insert_json5("listen/endpoints", "[]")
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        # Processes start together, so a peer often dials before the world listens: retry
+        # quickly (Zenoh's default first retry is after 1 s, doubling up to 4 s).
+        conf.insert_json5("connect/retry", json.dumps(
+            {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}))
     return conf
 
 
