@@ -51,7 +51,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
                    help="extra endpoint every process connects to (e.g. a zenohd router)")
     p.add_argument("--config", metavar="FILE", help="TOML file laid over the defaults")
-    p.add_argument("--zenoh-config", metavar="FILE", help="json5 Zenoh config for every process")
+    p.add_argument("--zenoh-config", metavar="FILE",
+                   help="json5 Zenoh config for every process; '{role}' in the path becomes "
+                        "world, supervisor, agent-K or observer")
+    p.add_argument("--secure", metavar="DIR",
+                   help="use DIR/{role}.json5 (credentials, ACL, TLS) as made by "
+                        "'python -m rant.security generate'")
     p.add_argument("--radio-loss", type=float, metavar="P",
                    help="radio drop probability for the chosen weather, in [0, 1)")
     p.add_argument("--clock", choices=["lockstep", "realtime"], help="clock.mode")
@@ -92,6 +97,9 @@ def overrides_from(args: argparse.Namespace) -> list[str]:
         out.append(f"run.coordination={'true' if args.coordination == 'on' else 'false'}")
     if args.zenoh_config:
         out.append(f'transport.zenoh_config="{Path(args.zenoh_config).resolve()}"')
+    if args.secure:
+        out.append(f'transport.zenoh_config="{Path(args.secure).resolve() / "{role}.json5"}"')
+        out.append("run.agents_per_process=1")  # credentials and ACL are per robot
     return [*out, *args.set]
 
 
@@ -327,6 +335,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--radio-loss must be in [0, 1), got {args.radio_loss}")
     if args.robots is not None and args.robots < 1:
         parser.error(f"--robots must be at least 1, got {args.robots}")
+    if args.secure and args.zenoh_config:
+        parser.error("--secure and --zenoh-config both set the Zenoh config: give one")
+    if args.secure and not (Path(args.secure) / "world.json5").is_file():
+        parser.error(f"--secure {args.secure}: no world.json5 there; make the folder with "
+                     "'python -m rant.security generate --robots N --out DIR'")
     if args.listen:
         try:
             Topology.from_listen(args.listen)
