@@ -211,13 +211,15 @@ class Fsm:
                 b.best = s
             if near:
                 b.stall += 1
-        if b.best.r >= self.p.bullseye_min_val and b.stall >= self.p.bullseye_patience:
-            if self.p.survey_radius_m <= 0.0:
-                return self._leave_blob(t, pose, announce=True)
-            b.survey = _Survey(b.best.x, b.best.y, since_s=t)
-            return None
         if b.low_run >= self.p.blob_exit_count or t - b.since_s >= self.p.blob_timeout_s:
             return self._leave_blob(t, pose, announce=b.best.r >= self.p.bullseye_min_val)
+        if b.stall >= self.p.bullseye_patience:
+            if self.p.survey_radius_m <= 0.0:
+                if b.best.r >= self.p.bullseye_min_val:
+                    return self._leave_blob(t, pose, announce=True)
+            elif b.best.r >= self.p.survey_start_val:
+                b.survey = _Survey(b.best.x, b.best.y, since_s=t)
+                return None
         return None
 
     def _excluded(self, x: float, y: float, blocked: bool) -> bool:
@@ -263,7 +265,8 @@ class Fsm:
                 sv.last_phi = phi
         done = self._survey_target_m(sv) >= self.p.survey_radius_m
         if done or t - sv.since_s >= self.p.survey_timeout_s:
-            return self._leave_blob(t, pose, announce=True)
+            announce = self._blob.best.r >= self.p.bullseye_min_val
+            return self._leave_blob(t, pose, announce=announce)
         return None
 
     def _maybe_end_recover(self, t: float, pose: Pose | None) -> None:

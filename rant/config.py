@@ -206,6 +206,7 @@ class FSMSection:
     bullseye_min_val: float
     bullseye_patience: int
     bullseye_improve_eps: float
+    survey_start_val: float
     survey_radius_m: float
     survey_pitch_m: float
     survey_speed_mps: float
