@@ -59,6 +59,7 @@ class AgentCore:
         self.first_tick: int | None = None
         self.handled = 0  # ticks handled, each exactly once and in order by construction
         self.duplicate_ticks = 0
+        self.skipped = 0  # ticks the world ran without us (partition or rejoin)
         self.down: dict[int, list[Any]] = defaultdict(list)
         self.pending: dict[int, Sensors] = {}
         self.overdue: Deadline | None = None  # set while waiting for counted radio messages
@@ -99,6 +100,12 @@ class AgentCore:
             self.ticks = self.first_tick = min(self.pending)
         sensors = self.pending.get(self.ticks)
         if sensors is None:
+            if self.pending and min(self.pending) > self.ticks:
+                # The world's packets arrive in order, so a later tick here means ours were
+                # never sent: we were cut off and the world dropped and re-admitted us.
+                self.skipped += min(self.pending) - self.ticks
+                self.ticks = min(self.pending)
+                return self.ready()
             return False
         if len(self.down.get(self.ticks - 1, ())) >= sensors.n_down:
             self.overdue = None
@@ -133,7 +140,7 @@ class AgentCore:
         """The robot's facts of the run."""
         return {"role": "agent", "robot": self.robot, "ticks": self.ticks or 0,
                 "first_tick": self.first_tick, "ticks_handled": self.handled,
-                "duplicate_ticks": self.duplicate_ticks,
+                "duplicate_ticks": self.duplicate_ticks, "ticks_skipped": self.skipped,
                 **self.counters.as_dict(), "invalid": self.invalid}
 
 

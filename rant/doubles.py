@@ -48,6 +48,9 @@ class KinematicSim:
         self.enabled[robot] = False
         self.wheels[robot] = 0.0
 
+    def enable(self, robot: int) -> None:
+        self.enabled[robot] = True
+
     def step(self) -> None:
         r = self.cfg.world.robot
         dt = self.cfg.clock.period_s

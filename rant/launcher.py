@@ -311,6 +311,10 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
         progress.end()
         mission.stop_all()
     wall = time.monotonic() - t0
+    from world.journal import recover
+
+    if recover(out):
+        error = error or "world died: true trajectories recovered from its journal"
     results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error)
     write_json_atomic(out / "results.json", results)
     if error is not None:

@@ -35,6 +35,24 @@ class Observer:
     def close(self) -> None:
         self.node.close()
 
+    def _take(self, item) -> None:
+        if item.topic == "progress":
+            msg = self.codec.decode(Progress, item.payload)
+            if isinstance(msg, Progress):
+                self.tick = max(self.tick, msg.tick)
+        elif item.topic == "alive":
+            name = "/".join(item.key.split("/")[-2:])
+            (self.alive.add if item.alive else self.alive.discard)(name)
+
+    def wait_alive(self, name: str, alive: bool, timeout: float) -> None:
+        """Block until liveliness token ``role/id`` (e.g. ``agent/1``) is (not) alive."""
+        deadline = Deadline(timeout)
+        while (name in self.alive) != alive:
+            item = self.node.next(deadline.left())
+            if item is None:
+                raise TimeoutError(f"{name} alive={alive} not seen within {timeout} s")
+            self._take(item)
+
     def wait_tick(self, tick: int, timeout: float) -> int:
         """Block until the world reports progress at or beyond ``tick``."""
         deadline = Deadline(timeout)
@@ -43,10 +61,7 @@ class Observer:
             if item is None:
                 raise TimeoutError(f"no progress to tick {tick} within {timeout} s "
                                    f"(last {self.tick})")
-            if item.topic == "progress":
-                msg = self.codec.decode(Progress, item.payload)
-                if isinstance(msg, Progress):
-                    self.tick = max(self.tick, msg.tick)
+            self._take(item)
         return self.tick
 
 

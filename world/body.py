@@ -54,10 +54,14 @@ class DiffDrive:
             self.cmd[i] = (min(max(left, -m), m), min(max(right, -m), m))
 
     def disable(self, i: int) -> None:
-        """Wheels stop now and forever (the robot's process died)."""
+        """Wheels stop now, until the robot's process rejoins (it died or was cut off)."""
         self.alive[i] = False
         self.cmd[i] = 0.0
         self.omega[i] = 0.0
+
+    def enable(self, i: int) -> None:
+        """The robot's process (re)joined: its wheels obey commands again, from rest."""
+        self.alive[i] = True
 
     def update_slip(self, terrain: np.ndarray) -> None:
         """Advance the slip processes by one control period, scaled by terrain (n,)."""

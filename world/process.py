@@ -34,6 +34,7 @@ from rant.messages import (
 )
 from rant.radio import Counters, put, write_stats
 from rant.transport import Deadline, Inbound, Node, make_config
+from world.journal import JOURNAL, TruthJournal, write_npz
 
 log = logging.getLogger("rant.world")
 
@@ -46,6 +47,10 @@ class Sim(Protocol):
     def sense(self, tick: int) -> list[Any]: ...
     def true_pose(self, robot: int) -> tuple[float, float, float]: ...
     def disable(self, robot: int) -> None: ...
+    def enable(self, robot: int) -> None: ...
+
+
+REJOIN_HELLO_PERIOD_S = 0.5  # s (wall): hello during the run, for processes that rejoin
 
 
 class TickTiming:
@@ -107,6 +112,7 @@ class WorldProcess:
         self.pub_stop = node.publisher(k.stop())
         self.pub_progress = node.publisher(k.progress())
         self.timing = TickTiming()
+        self.journal: TruthJournal | None = None
         self.readings: list[Any] | None = None  # sensed ahead, while the supervisor works
         self.loop_started: float | None = None
         self.truth = np.full((3, self.n, self.total_ticks), np.nan)
@@ -141,6 +147,9 @@ class WorldProcess:
 
     def _admit(self) -> None:
         for r in sorted(self.pending_join):
+            if r in self.ever_joined:
+                self.sim.enable(r)  # a restarted or reconnected robot drives on
+                log.warning("robot %d rejoined at tick %d", r, self.tick)
             self.live.add(r)
             self.ever_joined.add(r)
             self.joined.append({"robot": r, "tick": self.tick})
@@ -198,6 +207,8 @@ class WorldProcess:
         poses = [self.sim.true_pose(r) for r in live]
         for r, pose in zip(live, poses, strict=True):  # dead robots stay NaN
             self.truth[:, r, t] = pose
+        if self.journal is not None:
+            self.journal.append(t, self.truth[:, :, t])
         if truth_due:
             put(self.pub_truth, "", Truth(tick=t, robots=live, x=[p[0] for p in poses],
                                           y=[p[1] for p in poses],
@@ -262,9 +273,14 @@ class WorldProcess:
         next_progress = 0.0
         realtime = self.cfg.clock.mode == "realtime"
         pace = self.cfg.clock.period_s / self.cfg.clock.realtime_factor
+        next_hello = 0.0
+        hello = Hello(role="world", robots=self.n)
         while not self.stop_reason:
             self.step_tick()
             now = time.monotonic()
+            if now >= next_hello:  # so a restarted process can join a run in progress
+                put(self.pub_hello, "", hello)
+                next_hello = now + REJOIN_HELLO_PERIOD_S
             if now >= next_progress:
                 put(self.pub_progress, "", Progress(tick=self.tick, total=self.total_ticks,
                                                     live=len(self.live),
@@ -286,10 +302,11 @@ class WorldProcess:
     def save(self, out: Path, wall_time_s: float) -> None:
         """Write true trajectories and the world's facts of the run."""
         ticks = self.tick
-        np.savez_compressed(out / "trajectories_true.npz.tmp.npz",
-                            ticks=np.arange(ticks), x=self.truth[0, :, :ticks],
-                            y=self.truth[1, :, :ticks], theta=self.truth[2, :, :ticks])
-        (out / "trajectories_true.npz.tmp.npz").replace(out / "trajectories_true.npz")
+        write_npz(out, {"ticks": np.arange(ticks), "x": self.truth[0, :, :ticks],
+                        "y": self.truth[1, :, :ticks], "theta": self.truth[2, :, :ticks]})
+        if self.journal is not None:
+            self.journal.close()
+            self.journal.path.unlink(missing_ok=True)
         obstacles = getattr(self.sim, "obstacles", [])
         write_stats(out / "proc" / "world.json", {
             "role": "world", "ticks": ticks, "sim_time_s": ticks * self.cfg.clock.period_s,
@@ -319,6 +336,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     t0 = time.monotonic()
     with Node(make_config(cfg.transport, listen, connect, "world")) as node:
         proc = WorldProcess(cfg, node, sim)
+        proc.journal = TruthJournal(out / JOURNAL, cfg.run.robots)
         code = 0
         try:
             reason = proc.run()

@@ -101,8 +101,12 @@ class WorldSim:
         self.drive.command(robot, left, right)
 
     def disable(self, robot: int) -> None:
-        """The robot's process died: wheels zero forever, its body stays as an obstacle."""
+        """The robot's process died: wheels zero, its body stays as an obstacle."""
         self.drive.disable(robot)
+
+    def enable(self, robot: int) -> None:
+        """The robot's process rejoined: it drives again from where its body stopped."""
+        self.drive.enable(robot)
 
     def _read_state(self) -> None:
         """Cache positions (m) and pymunk angles (rad) of all bodies, arrays of shape (n,)."""

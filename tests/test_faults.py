@@ -1,0 +1,75 @@
+"""Faults the runtime survives: agents killed and restarted, the world dying."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from runtime_helpers import ROOT, Observer, finish, launch, pid_alive, pids, results
+
+pytestmark = pytest.mark.slow
+
+
+def _start_agent(run: Path, robot: int, observer: str) -> subprocess.Popen[bytes]:
+    ep = json.loads((run / "endpoints.json").read_text())
+    log = open(run / f"restart-agent-{robot}.log", "wb")  # noqa: SIM115 - child owns it
+    return subprocess.Popen(
+        [sys.executable, "-m", "agent", "--robot-id", str(robot), "--config",
+         str(run / "config.toml"), "--connect", ep["world"], "--connect", ep["supervisor"],
+         "--connect", observer],
+        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def test_killed_agent_restarts_and_rejoins(tmp_path: Path) -> None:
+    obs = Observer("rejoin1", 3)
+    try:
+        proc = launch(tmp_path, "--robots", "3", "--duration", "60", "--run-id", "rejoin1",
+                      connect=obs.endpoint)
+        obs.wait_tick(150, timeout=60)
+        os.kill(pids(tmp_path)["agent-1"], signal.SIGKILL)
+        obs.wait_alive("agent/1", False, timeout=30)
+        killed_at = obs.tick
+        again = _start_agent(tmp_path, 1, obs.endpoint)
+        obs.wait_alive("agent/1", True, timeout=60)
+        assert finish(proc, timeout=120) == 0
+        assert again.wait(timeout=30) == 0
+    finally:
+        obs.close()
+    res = results(tmp_path)
+    assert res["stop_reason"] in ("time_limit", "all_hotspots")
+    lost = [x for x in res["robots_lost"] if x["robot"] == 1]
+    joined = [x["tick"] for x in res["robots_joined"] if x["robot"] == 1]
+    assert len(lost) == 1 and lost[0]["tick"] >= 150
+    assert joined[0] == 0 and len(joined) == 2 and joined[1] > lost[0]["tick"] >= killed_at - 50
+    st = json.loads((tmp_path / "proc" / "agent-1.json").read_text())  # the new incarnation
+    assert st["first_tick"] == joined[1]
+    assert st["ticks_handled"] == res["ticks"] - joined[1]
+    # The restarted filter initialised from GPS and localised again (telemetry after rejoin).
+    assert res["localisation"]["per_robot"]["1"]["max_m"] < 0.5
+
+
+def test_world_dying_ends_the_run_cleanly_with_results(tmp_path: Path) -> None:
+    obs = Observer("wdie1", 3)
+    try:
+        proc = launch(tmp_path, "--robots", "3", "--duration", "600", "--run-id", "wdie1",
+                      connect=obs.endpoint)
+        obs.wait_tick(200, timeout=60)
+        children = pids(tmp_path)
+        os.kill(children["world"], signal.SIGKILL)
+        code = finish(proc, timeout=60)
+    finally:
+        obs.close()
+    assert code == 1
+    assert not [n for n, pid in children.items() if pid_alive(pid)]
+    res = results(tmp_path)
+    assert res["stop_reason"] == "interrupted"
+    assert "world" in res["error"]
+    # Supervisor and agents wrote their outputs; the world's truth came from its journal.
+    assert (tmp_path / "maps.npz").exists() and (tmp_path / "trajectories_true.npz").exists()
+    assert res["metrics"]["samples"] > 0
+    assert res["localisation"]["mae_m"] is not None
