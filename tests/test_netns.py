@@ -1,0 +1,181 @@
+"""Agents on other "hosts": network namespaces joined to the world by veth pairs.
+
+World and supervisor run in the root namespace (``launch.py --no-agents --listen
+tcp/0.0.0.0:PORT``); each agent runs in a namespace of its own (``ip netns exec``) and
+reaches them only through its veth link, the way a robot on another machine would. With a
+kernel that has ``sch_netem``, loss and delay are put on those links. Needs root and
+iproute2 (CI has both); otherwise skipped. Everything made here is removed afterwards.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import selectors
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from runtime_helpers import ROOT, results
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root"),
+    pytest.mark.skipif(not (shutil.which("ip") and shutil.which("tc")),
+                       reason="iproute2 ('ip' and 'tc') is not installed"),
+]
+
+ROBOTS = 2
+
+
+def free_port_pair() -> int:
+    """A port P with P and P + 1 both free a moment ago (world and supervisor)."""
+    for _ in range(50):
+        with socket.socket() as a, socket.socket() as b:
+            a.bind(("0.0.0.0", 0))
+            port = a.getsockname()[1]
+            try:
+                b.bind(("0.0.0.0", port + 1))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no two adjacent free ports")
+
+
+def sh(*cmd: str, ns: str | None = None, check: bool = True) -> subprocess.CompletedProcess[str]:
+    """Run an iproute2 command (inside namespace ``ns`` if given)."""
+    full = ["ip", "netns", "exec", ns, *cmd] if ns else list(cmd)
+    return subprocess.run(full, capture_output=True, text=True, check=check, timeout=30)
+
+
+@dataclass
+class Link:
+    """One agent's namespace and its veth pair: ``host`` end in the root namespace."""
+
+    ns: str
+    host: str
+    peer: str
+    host_ip: str
+    ns_ip: str
+
+
+@pytest.fixture
+def lab() -> Iterator[list[Link]]:
+    """One namespace per agent, each with a /30 veth link to the root namespace."""
+    tag = f"rn{os.getpid() % 100000}"  # unique per test run; interface names <= 15 chars
+    octet = 100 + os.getpid() % 150  # 10.<octet>.<i>.0/30, private, chosen per run
+    links = [Link(f"{tag}ns{i}", f"{tag}h{i}", f"{tag}p{i}", f"10.{octet}.{i}.1",
+                  f"10.{octet}.{i}.2") for i in range(ROBOTS)]
+    try:
+        for ln in links:
+            sh("ip", "netns", "add", ln.ns)
+            sh("ip", "link", "add", ln.host, "type", "veth", "peer", "name", ln.peer)
+            sh("ip", "link", "set", ln.peer, "netns", ln.ns)
+            sh("ip", "addr", "add", f"{ln.host_ip}/30", "dev", ln.host)
+            sh("ip", "link", "set", ln.host, "up")
+            sh("ip", "addr", "add", f"{ln.ns_ip}/30", "dev", ln.peer, ns=ln.ns)
+            sh("ip", "link", "set", ln.peer, "up", ns=ln.ns)
+            sh("ip", "link", "set", "lo", "up", ns=ln.ns)
+        yield links
+    finally:
+        for ln in links:
+            sh("ip", "link", "del", ln.host, check=False)
+            sh("ip", "netns", "del", ln.ns, check=False)
+
+
+def netem(links: list[Link], loss_pct: float, delay_ms: int) -> str | None:
+    """Loss and delay on both directions of every link; the kernel's refusal, if any."""
+    for ln in links:
+        spec = ["root", "netem", "loss", f"{loss_pct}%", "delay", f"{delay_ms}ms"]
+        for res in (sh("tc", "qdisc", "add", "dev", ln.host, *spec, check=False),
+                    sh("tc", "qdisc", "add", "dev", ln.peer, *spec, ns=ln.ns, check=False)):
+            if res.returncode != 0:
+                return res.stderr.strip()
+    return None
+
+
+def wait_line(proc: subprocess.Popen[bytes], pattern: str, timeout: float) -> re.Match[str]:
+    """The first line of ``proc``'s stderr matching ``pattern`` (fail after ``timeout``)."""
+    assert proc.stderr is not None
+    fd = proc.stderr.fileno()
+    sel = selectors.DefaultSelector()
+    sel.register(fd, selectors.EVENT_READ)
+    text = ""
+    while sel.select(timeout):
+        chunk = os.read(fd, 4096)  # raw reads: a buffered reader would hide lines from select
+        if not chunk:
+            break
+        text += chunk.decode(errors="replace")
+        m = re.search(pattern, text)
+        if m:
+            return m
+    raise TimeoutError(f"no line matching {pattern!r} within {timeout} s: {text}")
+
+
+def run_remote_mission(links: list[Link], out: Path, ticks: int) -> dict:
+    """World + supervisor here, agent K in namespace K; the results of the run."""
+    port = free_port_pair()
+    launch = subprocess.Popen(
+        [sys.executable, str(ROOT / "launch.py"), "--no-agents", "--listen",
+         f"tcp/0.0.0.0:{port}", "--robots", str(ROBOTS), "--duration", str(ticks * 0.032),
+         "--weather", "rain", "--run-id", f"netns{os.getpid()}", "--out", str(out),
+         "--quiet"], cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+        start_new_session=True)
+    agents: list[subprocess.Popen[bytes]] = []
+    try:
+        config = wait_line(launch, r"--config (\S+)", 30.0).group(1)
+        for k, ln in enumerate(links):
+            log = open(out / f"agent-{k}-netns.log", "wb")  # noqa: SIM115 - closed below
+            agents.append(subprocess.Popen(
+                ["ip", "netns", "exec", ln.ns, sys.executable, "-m", "agent", "--robot-id",
+                 str(k), "--config", config, "--connect", f"tcp/{ln.host_ip}:{port}",
+                 "--connect", f"tcp/{ln.host_ip}:{port + 1}"], cwd=ROOT, stdout=log,
+                stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "error"}))
+            log.close()
+        assert launch.wait(timeout=90) == 0, (out / "logs" / "world.log").read_text()
+        for a in agents:
+            assert a.wait(timeout=30) == 0
+    finally:
+        for p in [launch, *agents]:
+            if p.poll() is None:
+                if p is launch:
+                    os.killpg(p.pid, signal.SIGKILL)
+                else:
+                    p.kill()
+                p.wait()
+        if launch.stderr is not None:
+            launch.stderr.close()
+    return results(out)
+
+
+def check(res: dict, ticks: int) -> None:
+    """A complete, sane run: everyone joined at tick 0, radio drops, no transport loss."""
+    assert res["stop_reason"] == "time_limit" and res["ticks"] == ticks
+    assert sorted(j["robot"] for j in res["robots_joined"]) == list(range(ROBOTS))
+    assert res["robots_lost"] == []
+    assert res["messages"]["dropped"] > 0  # rain's radio loss, decided by our seeded radio
+    assert res["messages"]["lost_in_transit"] == 0  # TCP delivered every counted message
+    per = res["messages"]["per_process"]
+    assert set(per) == {"world", "supervisor", *(f"agent-{k}" for k in range(ROBOTS))}
+
+
+def test_agents_in_other_namespaces_join_over_veth(lab: list[Link], tmp_path: Path) -> None:
+    for ln in lab:  # the namespaces really are separate: no route but the veth
+        assert ln.ns_ip in sh("ip", "-4", "addr", "show", ns=ln.ns).stdout
+        assert ln.ns_ip not in sh("ip", "-4", "addr", "show").stdout
+    res = run_remote_mission(lab, tmp_path, ticks=250)
+    check(res, 250)
+
+
+def test_agents_over_lossy_delayed_links(lab: list[Link], tmp_path: Path) -> None:
+    refused = netem(lab, loss_pct=2.0, delay_ms=3)
+    if refused is not None:
+        pytest.skip(f"this kernel has no netem qdisc (tc: {refused})")
+    res = run_remote_mission(lab, tmp_path, ticks=200)
+    check(res, 200)
