@@ -6,16 +6,19 @@ supervisor, the others connecting); slow ones run whole missions with ``--secure
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
 import socket
 import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
 
+import psutil
 import pytest
 import zenoh
-from runtime_helpers import ROOT, finish, launch, results
+from runtime_helpers import ROOT, finish, launch, pids, results
 
 from rant.config import TransportSection, load_config
 from rant.keys import Keys
@@ -392,6 +395,10 @@ def test_without_access_control_the_same_forged_stop_ends_the_supervisor(
             seen = count(spy, Counter(), {"truth": 20}, 60.0)
             spy.session.put(k.stop(), encode(Stop(tick=0, reason="all_hotspots")))
             spy.session.put(k.cmd(0), JUNK)
+            # the supervisor obeys and exits; then stop the rest (the world would wait on)
+            with contextlib.suppress(psutil.NoSuchProcess):
+                psutil.Process(pids(tmp_path)["supervisor"]).wait(timeout=30)
+            proc.send_signal(signal.SIGINT)
     finally:
         finish(proc, timeout=120)
     assert seen["truth"] >= 20  # without ACL anyone reads the truth
