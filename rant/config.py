@@ -63,6 +63,13 @@ class TransportSection:
 
 
 @dataclass(frozen=True)
+class FaultsSection:
+    checkpoint_period_s: float
+    supervisor_restart_timeout_s: float
+    supervisor_restarts: int
+
+
+@dataclass(frozen=True)
 class Weather:
     speed_factor: float
     slip_sigma: float
@@ -279,6 +286,7 @@ class Config:
     run: RunSection
     clock: ClockSection
     transport: TransportSection
+    faults: FaultsSection
     weather: WeatherTable
     world: WorldSection
     agent: AgentSection
@@ -454,6 +462,10 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
         fail("run.seed", "must be a non-negative integer")
     if cfg.run.run_id and not _RUN_ID_RE.match(cfg.run.run_id):
         fail("run.run_id", "may hold only letters, digits, '_', '-', '.' (1-64 characters)")
+    if cfg.faults.checkpoint_period_s <= 0:
+        fail("faults.checkpoint_period_s", "must be positive")
+    if cfg.faults.supervisor_restarts < 0:
+        fail("faults.supervisor_restarts", "must be 0 or more")
     if cfg.clock.period_s <= 0:
         fail("clock.period_s", "must be positive")
     if cfg.clock.realtime_factor <= 0:

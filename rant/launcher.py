@@ -146,13 +146,20 @@ class Mission:
     cfg: Config
     out: Path
     children: list[Child] = field(default_factory=list)
+    supervisor_flags: list[str] = field(default_factory=list)
+    supervisor_restarts: list[dict[str, Any]] = field(default_factory=list)
 
-    def spawn(self, name: str, module: str, extra: Sequence[str]) -> Child:
-        """Start ``python -m module`` in its own session, output to logs/<name>.log."""
+    def spawn(self, name: str, module: str, extra: Sequence[str], again: bool = False) -> Child:
+        """Start ``python -m module`` in its own session, output to logs/<name>.log.
+
+        ``again`` replaces a dead child of that name and appends to its log.
+        """
         logs = self.out / "logs"
         logs.mkdir(parents=True, exist_ok=True)
         log = logs / f"{name}.log"
-        with open(log, "wb") as fh:
+        if again:
+            self.children = [c for c in self.children if c.name != name]
+        with open(log, "ab" if again else "wb") as fh:
             proc = subprocess.Popen(
                 [sys.executable, "-m", module, "--config", str(self.out / "config.toml"),
                  *extra], stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
@@ -237,6 +244,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
         supervisor = mission.get("supervisor")
         assert world is not None and supervisor is not None
         started = False
+        restarts = 0
         while world.alive():
             item = node.next(0.2)
             if item is not None:
@@ -254,8 +262,14 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                         raise LaunchError(
                             f"{c.name} failed to start (exit code {code}); see {c.log}")
             if supervisor.proc.poll() not in (None, 0):
-                raise LaunchError(f"supervisor died (exit code {supervisor.proc.returncode});"
-                                  f" see {supervisor.log}")
+                code = supervisor.proc.returncode
+                if not started or restarts >= cfg.faults.supervisor_restarts:
+                    raise LaunchError(f"supervisor died (exit code {code}); see {supervisor.log}")
+                restarts += 1
+                mission.supervisor_restarts.append({"exit_code": code, "wall_s": round(
+                    time.monotonic() - progress.t0, 3)})
+                supervisor = mission.spawn("supervisor", "supervisor",
+                                           [*mission.supervisor_flags, "--resume"], again=True)
         code = world.proc.returncode
         if code not in (0, 130):
             raise LaunchError(f"world exited with code {code}; see {world.log}")
@@ -285,8 +299,9 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
     progress = Progress(stream, quiet)
     try:
         mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
-        mission.spawn("supervisor", "supervisor", ["--listen", topo.supervisor, "--connect",
-                                                   topo.world_local, *extra_connect])
+        mission.supervisor_flags = ["--listen", topo.supervisor, "--connect", topo.world_local,
+                                    *extra_connect]
+        mission.spawn("supervisor", "supervisor", mission.supervisor_flags)
         agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
                        *extra_connect]
         if no_agents:
@@ -316,6 +331,7 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
     if recover(out):
         error = error or "world died: true trajectories recovered from its journal"
     results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error)
+    results["supervisor_restarts"] = mission.supervisor_restarts
     write_json_atomic(out / "results.json", results)
     if error is not None:
         raise LaunchError(error)

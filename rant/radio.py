@@ -27,21 +27,24 @@ class Counters:
     dropped: int = 0  # of those, lost by the radio model
     invalid: int = 0  # inbound payloads refused by validation
     lost_in_transit: int = 0  # counted messages that never arrived (real network loss)
-    digest: hashlib._Hash = field(default_factory=lambda: hashlib.blake2b(digest_size=16))
+    # A hash chain kept as bytes (not a hashlib object) so the counters can be checkpointed.
+    digest: bytes = field(default=bytes(16))
 
     def record(self, key: str, payload: bytes) -> None:
         """Fold one published payload into the process's message digest.
 
         The ``rant/<run_id>/`` prefix is left out so runs with different ids compare.
         """
-        self.digest.update(key.split("/", 2)[-1].encode())
-        self.digest.update(len(payload).to_bytes(4, "little"))
-        self.digest.update(payload)
+        h = hashlib.blake2b(self.digest, digest_size=16)
+        h.update(key.split("/", 2)[-1].encode())
+        h.update(len(payload).to_bytes(4, "little"))
+        h.update(payload)
+        self.digest = h.digest()
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready view."""
         return {"sent": self.sent, "dropped": self.dropped, "invalid": self.invalid,
-                "lost_in_transit": self.lost_in_transit, "digest": self.digest.hexdigest()}
+                "lost_in_transit": self.lost_in_transit, "digest": self.digest.hex()}
 
 
 class Radio:
@@ -54,8 +57,12 @@ class Radio:
         self.rng = rng
         self.counters = counters
 
-    def send(self, pub: zenoh.Publisher, key: str, msg: object) -> bool:
-        """Offer ``msg`` to the radio; True if it went on the wire."""
+    def send(self, pub: zenoh.Publisher | None, key: str, msg: object) -> bool:
+        """Offer ``msg`` to the radio; True if it went on the wire.
+
+        With ``pub`` None the draw and the counts happen but nothing is published: a
+        restarted supervisor replays ticks it had already answered.
+        """
         self.counters.sent += 1
         # One draw per message whatever the loss, so changing loss never shifts other draws.
         if self.rng.random() < self.loss:
@@ -63,7 +70,8 @@ class Radio:
             return False
         payload = encode(msg)  # type: ignore[arg-type]
         self.counters.record(key, payload)
-        pub.put(payload)
+        if pub is not None:
+            pub.put(payload)
         return True
 
 

@@ -66,6 +66,8 @@ def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted:
         "wall_time_s": wall_time_s,
         "robots_lost": world.get("robots_lost", []),
         "robots_joined": world.get("robots_joined", []),
+        "supervisor_events": world.get("supervisor_events", []),
+        "supervisor_resumed": supervisor.get("resumed"),
         "messages": {
             "sent": sum(p.get("sent", 0) for p in everyone.values()),
             "dropped": sum(p.get("dropped", 0) for p in everyone.values()),

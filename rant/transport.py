@@ -131,16 +131,20 @@ class Node:
         """Declare this process's liveliness token."""
         self._tokens.append(self.session.liveliness().declare_token(key))
 
-    def publisher(self, key: str, express: bool = False) -> zenoh.Publisher:
+    def publisher(self, key: str, express: bool = False,
+                  remote_only: bool = False) -> zenoh.Publisher:
         """A publisher declared once and reused (no per-message allocation of Zenoh objects).
 
         ``express`` skips batching: for the tick and command traffic the barrier waits on.
+        ``remote_only`` keeps the session's own subscribers from hearing it.
         """
-        pub = self._pubs.get(key)
+        name = f"{key}#remote" if remote_only else key
+        pub = self._pubs.get(name)
         if pub is None:
             pub = self.session.declare_publisher(
-                key, express=express, congestion_control=zenoh.CongestionControl.BLOCK)
-            self._pubs[key] = pub
+                key, express=express, congestion_control=zenoh.CongestionControl.BLOCK,
+                allowed_destination=zenoh.Locality.REMOTE if remote_only else None)
+            self._pubs[name] = pub
         return pub
 
     def next(self, timeout: float) -> Inbound | None:

@@ -16,6 +16,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
+import numpy as np
+
 from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import run_dir, run_id
@@ -29,10 +31,21 @@ from rant.messages import (
     SupervisorDone,
     TickStart,
     WheelCmd,
+    encode,
 )
 from rant.radio import Counters, Radio, put, write_stats
 from rant.rng import stream
 from rant.transport import Deadline, Inbound, Node, make_config
+from supervisor.checkpoint import (
+    KIND_CMD,
+    KIND_DONE,
+    KIND_TICK,
+    KIND_UP,
+    Journal,
+    Recovered,
+    recover,
+    save_snapshot,
+)
 
 log = logging.getLogger("rant.supervisor")
 
@@ -92,6 +105,10 @@ class SupervisorProcess:
         self.starts: dict[int, TickStart] = {}
         self.done: dict[int, dict[int, WheelCmd]] = defaultdict(dict)
         self.up: dict[int, dict[int, list[Any]]] = defaultdict(lambda: defaultdict(list))
+        self.run_dir = run_dir(cfg)
+        self.journal: Journal | None = None
+        self.checkpoint_every = max(1, round(cfg.faults.checkpoint_period_s / cfg.clock.period_s))
+        self.resumed: dict[str, int] | None = None
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
         self.pub_done = node.publisher(k.supervisor_done(), express=True)
         self.pub_hello = node.publisher(k.hello("supervisor"))
@@ -105,20 +122,36 @@ class SupervisorProcess:
         node.subscribe(k.hello("world"), "hello")
         node.declare_alive(k.alive("supervisor"))
 
+    def _accept(self, kind: int, payload: bytes, sender: int | None) -> None:
+        """Buffer a clock or radio payload of a tick to come, journaling what is kept."""
+        if kind == KIND_UP:
+            msg = self.codec.decode(RadioUp, payload, sender)
+            if msg is None or msg.tick < self.tick:  # type: ignore[attr-defined]
+                return
+            self.up[msg.tick][msg.robot].append(msg)  # type: ignore[attr-defined]
+        elif kind == KIND_CMD:
+            msg = self.codec.decode(WheelCmd, payload, sender)
+            if not isinstance(msg, WheelCmd) or msg.tick < self.tick:
+                return
+            if msg.robot in self.done[msg.tick]:
+                return  # the world re-sends commands after a supervisor restart
+            self.done[msg.tick][msg.robot] = msg
+        else:
+            msg = self.codec.decode(TickStart, payload)
+            if not isinstance(msg, TickStart) or msg.tick < self.tick or msg.tick in self.starts:
+                return
+            self.starts[msg.tick] = msg
+        if self.journal is not None:
+            self.journal.add(kind, payload)
+
     def _handle(self, item: Inbound) -> None:
         topic = item.topic
         if topic == "up":
-            msg = self.codec.decode(RadioUp, item.payload, self.keys.robot_of(item.key))
-            if msg is not None and msg.tick >= self.tick:  # type: ignore[attr-defined]
-                self.up[msg.tick][msg.robot].append(msg)  # type: ignore[attr-defined]
+            self._accept(KIND_UP, item.payload, self.keys.robot_of(item.key))
         elif topic == "done":
-            msg = self.codec.decode(WheelCmd, item.payload, self.keys.robot_of(item.key))
-            if isinstance(msg, WheelCmd) and msg.tick >= self.tick:
-                self.done[msg.tick][msg.robot] = msg
+            self._accept(KIND_CMD, item.payload, self.keys.robot_of(item.key))
         elif topic == "tick":
-            msg = self.codec.decode(TickStart, item.payload)
-            if isinstance(msg, TickStart) and msg.tick >= self.tick:
-                self.starts[msg.tick] = msg
+            self._accept(KIND_TICK, item.payload, None)
         elif topic == "hello":
             if isinstance(self.codec.decode(Hello, item.payload), Hello):
                 put(self.pub_env, "", self.env)
@@ -166,7 +199,7 @@ class SupervisorProcess:
                 item = self.node.next(end.left())
                 if item is not None:
                     self._handle(item)
-        self.tick = min(self.starts)
+        self.tick = max(self.tick, min(self.starts))
         return True
 
     def step_tick(self) -> bool:
@@ -193,7 +226,11 @@ class SupervisorProcess:
                 if d is not None:
                     missing = d.n_up - len(self.up.get(t, {}).get(r, ()))
                     self.counters.lost_in_transit += max(0, missing)
-        live = [r for r in live if r not in self.dead]
+        self._finish(t, [r for r in live if r not in self.dead], publish=True)
+        return True
+
+    def _finish(self, t: int, live: list[int], publish: bool) -> None:
+        """Judge tick ``t``'s messages, answer them, close the tick (``publish`` False: replay)."""
         up = self.up.pop(t, {})
         msgs = [m for r in sorted(up) for m in sorted(up[r], key=lambda m: m.seq)]
         replies = self.judge.handle(t, msgs, live)
@@ -201,17 +238,55 @@ class SupervisorProcess:
         n_down = [0] * self.n
         for reply in replies:
             r = reply.robot
-            if self.radio.send(self.pub_down[r], self.keys.radio_down(r), reply):
+            pub = self.pub_down[r] if publish else None
+            if self.radio.send(pub, self.keys.radio_down(r), reply):
                 n_down[r] += 1
         stop = self.judge.stop_reason
-        put(self.pub_done, self.keys.supervisor_done(),
-            SupervisorDone(tick=t, n_down=n_down, stop=stop,  # type: ignore[arg-type]
-                           hotspots=self.judge.hotspots_found), self.counters)
+        done = SupervisorDone(tick=t, n_down=n_down, stop=stop,  # type: ignore[arg-type]
+                              hotspots=self.judge.hotspots_found)
+        if publish:
+            put(self.pub_done, self.keys.supervisor_done(), done, self.counters)
+        else:
+            self.counters.record(self.keys.supervisor_done(), encode(done))
         self.starts.pop(t, None)
         self.done.pop(t, None)
         self.tick = t + 1
         self.ticks_done = t + 1
-        return True
+        if publish and self.journal is not None:
+            self.journal.add(KIND_DONE, np.asarray(live, "<i4").tobytes(), t)
+            if self.tick % self.checkpoint_every == 0:
+                save_snapshot(self.run_dir, self.snapshot())
+                self.journal.restart()
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything a restarted supervisor needs to carry on from the next tick."""
+        return {"tick": self.tick, "judge": self.judge, "counters": self.counters,
+                "radio_rng": self.radio.rng.bit_generator.state, "invalid": self.codec.invalid}
+
+    def resume(self, rec: Recovered) -> None:
+        """Restore the last snapshot, then replay the journal through the same code."""
+        if rec.state is not None:
+            st = rec.state
+            self.tick = self.ticks_done = st["tick"]
+            self.judge = st["judge"]
+            self.counters = st["counters"]
+            self.radio.counters = self.counters
+            self.radio.rng.bit_generator.state = st["radio_rng"]
+            self.codec.invalid = st["invalid"]
+        journal, self.journal = self.journal, None  # records are journaled already
+        replayed = 0
+        for kind, tick, payload in rec.records:
+            if kind == KIND_DONE:
+                if tick == self.tick:
+                    self._finish(tick, np.frombuffer(payload, "<i4").tolist(), publish=False)
+                    replayed += 1
+            else:
+                self._accept(kind, payload, None)
+        self.journal = journal
+        self.resumed = {"from_tick": rec.state["tick"] if rec.state else 0,
+                        "replayed_ticks": replayed, "resumed_at_tick": self.tick}
+        log.warning("resumed at tick %d (%d ticks replayed from the journal)", self.tick,
+                    replayed)
 
     def run(self) -> None:
         """Join, then handle ticks until STOP."""
@@ -224,12 +299,15 @@ class SupervisorProcess:
         """The supervisor's facts of the run."""
         return {"role": "supervisor", "ticks": self.ticks_done, **self.counters.as_dict(),
                 "invalid": self.codec.invalid, "hotspots": self.judge.hotspots_found,
-                "stop_reason": self.judge.stop_reason}
+                "stop_reason": self.judge.stop_reason, "resumed": self.resumed}
 
 
 def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
-         judge_factory: Callable[[Config], Judge] | None = None) -> int:
-    """Run the supervisor for one mission; returns a process exit code."""
+         judge_factory: Callable[[Config], Judge] | None = None, resume: bool = False) -> int:
+    """Run the supervisor for one mission; returns a process exit code.
+
+    ``resume``: carry on a run in progress from the checkpoint in its run folder.
+    """
     out = run_dir(cfg)
     write_environment_state(cfg, out)
     if judge_factory is None:
@@ -243,6 +321,9 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     t0 = time.monotonic()
     with Node(make_config(cfg.transport, listen, connect, "supervisor")) as node:
         proc = SupervisorProcess(cfg, node, judge)
+        if resume:
+            proc.resume(recover(out))
+        proc.journal = Journal(out, append=resume)
         try:
             proc.run()
         except KeyboardInterrupt:
@@ -251,7 +332,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
             log.error("supervisor: %s", exc)
             code = 4
         finally:
-            save = getattr(judge, "save", None)
+            proc.journal.close()
+            save = getattr(proc.judge, "save", None)
             if save is not None:
                 save(out)
             write_stats(out / "proc" / "supervisor.json",

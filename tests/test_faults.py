@@ -73,3 +73,49 @@ def test_world_dying_ends_the_run_cleanly_with_results(tmp_path: Path) -> None:
     assert (tmp_path / "maps.npz").exists() and (tmp_path / "trajectories_true.npz").exists()
     assert res["metrics"]["samples"] > 0
     assert res["localisation"]["mae_m"] is not None
+
+
+def test_killed_supervisor_resumes_from_checkpoint_without_losing_samples(tmp_path: Path) -> None:
+    import numpy as np
+
+    from rant.config import load_config
+    from rant.launcher import resolve, run_mission
+
+    common = ("run.robots=3", "run.duration_s=40.0", "run.seed=4", "faults.checkpoint_period_s=2.0")
+    # The reference: the same run without a fault.
+    ref = run_mission(resolve(load_config(overrides=[f'run.out="{tmp_path / "ref"}"', *common])),
+                      quiet=True)
+    run = tmp_path / "fault"
+    obs = Observer("svkill1", 3)
+    try:
+        proc = launch(run, "--robots", "3", "--duration", "40", "--seed", "4", "--run-id",
+                      "svkill1", "--set", "faults.checkpoint_period_s=2.0",
+                      connect=obs.endpoint)
+        obs.wait_tick(400, timeout=60)  # past the first checkpoints (every 62 ticks)
+        os.kill(pids(run)["supervisor"], signal.SIGKILL)
+        assert finish(proc, timeout=120) == 0
+    finally:
+        obs.close()
+    res = results(run)
+    assert res["stop_reason"] in ("time_limit", "all_hotspots")
+    assert len(res["supervisor_restarts"]) == 1
+    events = [e["event"] for e in res["supervisor_events"]]
+    assert events == ["lost", "rejoined"]
+    resumed = res["supervisor_resumed"]
+    assert resumed["from_tick"] > 0 and resumed["replayed_ticks"] >= 0
+    lost_at = res["supervisor_events"][0]["tick"]
+    assert lost_at >= 400
+    # The run is the reference run up to the kill: trajectories agree until then.
+    with np.load(run / "trajectories_true.npz") as a, \
+            np.load(tmp_path / "ref" / "trajectories_true.npz") as b:
+        assert np.array_equal(a["x"][:, :lost_at], b["x"][:, :lost_at])
+    assert ref["ticks"] == res["ticks"]
+    # Radio messages sent into the outage are the only ones that can be lost; when none
+    # were, the restart is invisible: every sample, every map cell, every digest equal.
+    in_outage = res["messages"]["lost_in_transit"]
+    assert res["metrics"]["samples"] >= ref["metrics"]["samples"] - in_outage
+    if in_outage == 0:
+        for key in ("metrics", "localisation", "hotspots_found", "time_to_stop_all_s"):
+            assert res[key] == ref[key]
+        assert (res["messages"]["per_process"]["supervisor"]["digest"]
+                == ref["messages"]["per_process"]["supervisor"]["digest"])

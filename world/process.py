@@ -112,6 +112,13 @@ class WorldProcess:
         self.pub_stop = node.publisher(k.stop())
         self.pub_progress = node.publisher(k.progress())
         self.timing = TickTiming()
+        self.need_resync = False
+        self.next_hello = 0.0
+        self.resync_tick = -1
+        self.supervisor_deadline: Deadline | None = None
+        self.supervisor_events: list[dict[str, Any]] = []
+        # The world re-sends agents' commands to a restarted supervisor on their own keys.
+        self.pub_cmd_copy = [node.publisher(k.cmd(r), remote_only=True) for r in range(self.n)]
         self.journal: TruthJournal | None = None
         self.readings: list[Any] | None = None  # sensed ahead, while the supervisor works
         self.loop_started: float | None = None
@@ -164,6 +171,9 @@ class WorldProcess:
             if (isinstance(msg, WheelCmd) and waiting is not None and msg.tick == self.tick
                     and msg.robot in self.live):
                 waiting["cmd"][msg.robot] = msg
+                waiting["raw"][msg.robot] = item.payload
+                if self.resync_tick == self.tick:  # a new supervisor may have missed it
+                    self.pub_cmd_copy[msg.robot].put(item.payload)
         elif item.topic == "sdone":
             msg = self.codec.decode(SupervisorDone, item.payload)
             if isinstance(msg, SupervisorDone) and waiting is not None and msg.tick == self.tick:
@@ -173,6 +183,8 @@ class WorldProcess:
             if isinstance(msg, Ready):
                 if msg.role == "supervisor":
                     self.supervisor_ready = True
+                    if self.need_resync and waiting is not None:
+                        self._resync(waiting)
                 elif msg.id not in self.live:
                     self.pending_join.add(msg.id)
         elif item.topic == "alive":
@@ -193,6 +205,23 @@ class WorldProcess:
                 log.warning("robot %d lost at tick %d", r, self.tick)
         elif role == "supervisor":
             self.supervisor_alive = item.alive
+            if not item.alive and self.loop_started is not None:
+                self.need_resync = True
+                self.supervisor_events.append({"event": "lost", "tick": self.tick})
+                self.supervisor_deadline = Deadline(
+                    self.cfg.faults.supervisor_restart_timeout_s)
+                log.warning("supervisor lost at tick %d; waiting for a restart", self.tick)
+
+    def _resync(self, waiting: dict[str, Any]) -> None:
+        """A restarted supervisor is up: give it this tick's start and the commands so far."""
+        t = self.tick
+        self.need_resync = False
+        self.resync_tick = t
+        self.supervisor_events.append({"event": "rejoined", "tick": t})
+        log.warning("supervisor rejoined at tick %d", t)
+        put(self.pub_tick, "", TickStart(tick=t, live=sorted(self.live)))
+        for r, payload in sorted(waiting["raw"].items()):
+            self.pub_cmd_copy[r].put(payload)
 
     def step_tick(self) -> None:
         """Run one full tick of the barrier."""
@@ -224,7 +253,7 @@ class WorldProcess:
                           truth=None if pose is None else [float(v) for v in pose])
             put(self.pub_sensors[r], self.keys.sensors(r), msg, self.counters)
         c2 = time.perf_counter()
-        waiting: dict[str, Any] = {"cmd": {}, "sdone": None}
+        waiting: dict[str, Any] = {"cmd": {}, "raw": {}, "sdone": None}
         self._wait(waiting, lambda: all(r in waiting["cmd"] for r in self.live), t)
         c3 = time.perf_counter()
         for r in sorted(waiting["cmd"]):
@@ -251,11 +280,19 @@ class WorldProcess:
         if self.pending_join:
             self._admit()
 
+    def _hello_now_and_then(self, now: float) -> None:
+        """Hello during the run too, so a restarted process can join a run in progress."""
+        if now >= self.next_hello:
+            put(self.pub_hello, "", Hello(role="world", robots=self.n))
+            self.next_hello = now + REJOIN_HELLO_PERIOD_S
+
     def _wait(self, waiting: dict[str, Any], complete: Callable[[], bool], t: int) -> None:
         """Handle inbound samples until ``complete()``; warn while it stalls."""
         stall = Deadline(self.cfg.clock.message_timeout_s)
         while not complete():
-            item = self.node.next(1.0)
+            if not self.supervisor_alive or self.need_resync:
+                self._hello_now_and_then(time.monotonic())
+            item = self.node.next(REJOIN_HELLO_PERIOD_S if self.need_resync else 1.0)
             if item is not None:
                 self._handle(item, waiting)
             elif stall.expired():
@@ -263,8 +300,12 @@ class WorldProcess:
                 log.warning("tick %d: still waiting for robots %s, supervisor done=%s",
                             t, missing, waiting["sdone"] is not None)
                 stall = Deadline(self.cfg.clock.message_timeout_s)
-            if not self.supervisor_alive and waiting["sdone"] is None:
-                raise SupervisorLostError(f"supervisor lost at tick {t}")
+            if (not self.supervisor_alive and waiting["sdone"] is None
+                    and self.supervisor_deadline is not None
+                    and self.supervisor_deadline.expired()):
+                raise SupervisorLostError(
+                    f"supervisor lost at tick {t} and not back within "
+                    f"{self.cfg.faults.supervisor_restart_timeout_s} s")
 
     def run(self, on_tick: Callable[[int], None] | None = None) -> str:
         """Join, then tick until a stop condition; returns the stop reason."""
@@ -273,14 +314,10 @@ class WorldProcess:
         next_progress = 0.0
         realtime = self.cfg.clock.mode == "realtime"
         pace = self.cfg.clock.period_s / self.cfg.clock.realtime_factor
-        next_hello = 0.0
-        hello = Hello(role="world", robots=self.n)
         while not self.stop_reason:
             self.step_tick()
             now = time.monotonic()
-            if now >= next_hello:  # so a restarted process can join a run in progress
-                put(self.pub_hello, "", hello)
-                next_hello = now + REJOIN_HELLO_PERIOD_S
+            self._hello_now_and_then(now)
             if now >= next_progress:
                 put(self.pub_progress, "", Progress(tick=self.tick, total=self.total_ticks,
                                                     live=len(self.live),
@@ -313,6 +350,7 @@ class WorldProcess:
             "stop_reason": self.stop_reason, "robots_lost": self.lost, "robots_joined":
             self.joined, "wall_time_s": wall_time_s, "hotspots": self.hotspots,
             "obstacles": [list(o) for o in obstacles], **self.counters.as_dict(),
+            "supervisor_events": self.supervisor_events,
             "invalid": self.codec.invalid, "timing": self.timing.summary(),
             "loop_wall_s": (time.monotonic() - self.loop_started) if self.loop_started else 0.0,
         })
