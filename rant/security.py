@@ -88,7 +88,8 @@ def world_grants(k: Keys, robots: int) -> dict[str, Flows]:
             ingress={PUT: [k.supervisor_done(), k.ready("supervisor")],
                      SUB: [k.tick(), k.stop(), k.hello("world"), k.cmd("*"), k.radio_up("*")],
                      TOKEN: [k.alive("supervisor")], LSUB: [alive], LQUERY: [alive]},
-            egress={PUT: [k.tick(), k.stop(), k.hello("world")],
+            # The world re-sends agents' commands to a restarted supervisor (resync).
+            egress={PUT: [k.tick(), k.stop(), k.hello("world"), k.cmd("*")],
                     SUB: [k.cmd("*"), k.supervisor_done(), f"{k.root}/clock/ready/**"],
                     TOKEN: [alive], LSUB: [alive], LQUERY: [alive]}),
         "observer": _observer(),
@@ -109,7 +110,7 @@ def supervisor_grants(k: Keys, robots: int) -> dict[str, Flows]:
     alive = f"{k.root}/alive/**"
     out = {
         "world": Flows(
-            ingress={PUT: [k.tick(), k.stop(), k.hello("world")],
+            ingress={PUT: [k.tick(), k.stop(), k.hello("world"), k.cmd("*")],
                      SUB: [k.cmd("*"), k.supervisor_done(), f"{k.root}/clock/ready/**"],
                      TOKEN: [k.alive("world")], LSUB: [alive], LQUERY: [alive]},
             egress={PUT: [k.supervisor_done(), k.ready("supervisor")],

@@ -210,7 +210,8 @@ def test_world_listener_refuses_an_agent_truth_and_other_robots_keys(plain_dir: 
         agent.subscribe(k.sensors(1), "own sensors")
         agent.subscribe(k.sensors(0), "robot 0 sensors")
         obs.subscribe(k.truth(), "truth")
-        pumps = [(world.publisher(key), JUNK) for key in (k.truth(), k.sensors(0), k.sensors(1))]
+        pumps = [(world.publisher(key, remote_only=True), JUNK)
+                 for key in (k.truth(), k.sensors(0), k.sensors(1))]
         seen = count(agent, Counter(), {"own sensors": 20}, 10.0, pumps)
         assert count(obs, Counter(), {"truth": 20}, 10.0, pumps)["truth"] >= 20
         # every sample that reached the agent was its own sensors (delivered to both its
@@ -240,10 +241,11 @@ def test_supervisor_listener_refuses_forged_radio_down_stop_and_env(plain_dir: P
         agent.subscribe(k.radio_down(1), "own down")
         agent.subscribe(k.radio_down(0), "robot 0 down")
         agent.subscribe(k.env(), "env")
-        pumps = [(sup.publisher(key), JUNK) for key in (k.radio_down(0), k.radio_down(1), k.env())]
+        # remote_only: the supervisor's own subscribers must not hear its pumps.
+        pumps = [(sup.publisher(key, remote_only=True), JUNK)
+                 for key in (k.radio_down(0), k.radio_down(1), k.env())]
         seen = count(agent, Counter(), {"own down": 10, "env": 10}, 10.0, pumps)
         assert seen["robot 0 down"] == 0
-        sup.drain()  # its own pumped puts, delivered locally; it puts nothing from here on
         stop_all = encode(StopAll(robot=0, tick=1, reason="forged", hotspots=4))
         block = encode(Block(robot=0, tick=1, x=0.0, y=0.0, r=100.0))
         for key, payload in ((k.radio_down(0), stop_all), (k.radio_down(0), block),

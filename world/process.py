@@ -51,6 +51,7 @@ class Sim(Protocol):
 
 
 REJOIN_HELLO_PERIOD_S = 0.5  # s (wall): hello during the run, for processes that rejoin
+STOP_LINGER_S = 5.0  # s (wall): after STOP, how long the world waits for the others to leave
 
 
 class TickTiming:
@@ -109,10 +110,12 @@ class WorldProcess:
         self.pub_sensors = [node.publisher(k.sensors(r), express=True) for r in range(self.n)]
         self.pub_truth = node.publisher(k.truth())
         self.pub_hello = node.publisher(k.hello("world"))
-        self.pub_stop = node.publisher(k.stop())
+        self.pub_stop = node.publisher(k.stop(), express=True)
         self.pub_progress = node.publisher(k.progress())
         self.timing = TickTiming()
         self.need_resync = False
+        self.stopping = False
+        self.peers: set[str] = set()  # liveliness tokens seen alive, "role/id"
         self.next_hello = 0.0
         self.resync_tick = -1
         self.supervisor_deadline: Deadline | None = None
@@ -195,6 +198,9 @@ class WorldProcess:
         if len(parts) < 2:
             return
         role, ident = parts[-2], parts[-1]
+        (self.peers.add if item.alive else self.peers.discard)(f"{role}/{ident}")
+        if self.stopping:
+            return  # leaving after STOP is the normal end, not a loss
         if role == "agent" and ident.isdigit() and not item.alive:
             r = int(ident)
             self.pending_join.discard(r)
@@ -332,9 +338,21 @@ class WorldProcess:
         return self.stop_reason
 
     def announce_stop(self, reason: str) -> None:
-        """Tell every process the run is over (repeated: late or slow readers still hear it)."""
+        """Tell every process the run is over."""
         self.stop_reason = reason
+        self.stopping = True
         put(self.pub_stop, "", Stop(tick=self.tick, reason=reason))  # type: ignore[arg-type]
+
+    def linger(self, timeout: float) -> None:
+        """Stay until every other process has left (their tokens gone), so none of them
+        mistakes this process's exit for a crash; give up after ``timeout`` seconds."""
+        deadline = Deadline(timeout)
+        while any(p.split("/")[0] in ("agent", "supervisor") for p in self.peers):
+            item = self.node.next(deadline.left())
+            if item is None:
+                return
+            if item.topic == "alive":
+                self._liveliness(item)
 
     def save(self, out: Path, wall_time_s: float) -> None:
         """Write true trajectories and the world's facts of the run."""
@@ -392,7 +410,6 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
             code = 4
         finally:
             proc.save(out, time.monotonic() - t0)
-            # Others also stop when this process's liveliness token goes; a short linger
-            # lets STOP itself be flushed first.
-            node.next(0.05)
+            proc.stopping = True
+            proc.linger(STOP_LINGER_S)
     return code
