@@ -263,7 +263,12 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                             f"{c.name} failed to start (exit code {code}); see {c.log}")
             if supervisor.proc.poll() not in (None, 0):
                 code = supervisor.proc.returncode
-                if not started or restarts >= cfg.faults.supervisor_restarts:
+                # A crash (signal or uncaught error) is restarted; a supervisor that left on
+                # purpose (world gone: 4, interrupted: 130) is not.
+                crashed = code < 0 or code == 1
+                if not world.alive():
+                    break
+                if not started or not crashed or restarts >= cfg.faults.supervisor_restarts:
                     raise LaunchError(f"supervisor died (exit code {code}); see {supervisor.log}")
                 restarts += 1
                 mission.supervisor_restarts.append({"exit_code": code, "wall_s": round(
