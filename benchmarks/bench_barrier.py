@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 from rant.config import load_config
-from rant.inprocess import Topology
+from rant.topology import Topology
 
 HERE = Path(__file__).resolve().parent
 

@@ -13,63 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rant.config import Config
-from rant.transport import free_tcp_endpoint
-
-
-@dataclass
-class Topology:
-    """Who listens where: the world and the supervisor listen; agents only connect.
-
-    ``world`` and ``supervisor`` are listen endpoints; ``*_local`` are the endpoints a
-    process on the same host connects to (the same, unless listening on every interface).
-    """
-
-    world: str
-    supervisor: str
-
-    @classmethod
-    def loopback(cls) -> Topology:
-        """Two fresh loopback endpoints."""
-        return cls(free_tcp_endpoint(), free_tcp_endpoint())
-
-    @classmethod
-    def from_listen(cls, endpoint: str) -> Topology:
-        """World on ``endpoint`` (``proto/host:port``), supervisor on the same host, port+1."""
-        proto, sep, rest = endpoint.partition("/")
-        host, colon, port = rest.rpartition(":")
-        if not sep or not colon or not port.isdigit() or not host:
-            raise ValueError(f"endpoint {endpoint!r} is not of the form proto/host:port, "
-                             "e.g. tcp/127.0.0.1:7447")
-        return cls(endpoint, f"{proto}/{host}:{int(port) + 1}")
-
-    @staticmethod
-    def _local(endpoint: str) -> str:
-        for anyhost in ("0.0.0.0", "[::]"):
-            if f"/{anyhost}:" in endpoint:
-                return endpoint.replace(anyhost, "127.0.0.1")
-        return endpoint
-
-    @property
-    def world_local(self) -> str:
-        """Where same-host processes reach the world."""
-        return self._local(self.world)
-
-    @property
-    def supervisor_local(self) -> str:
-        """Where same-host processes reach the supervisor."""
-        return self._local(self.supervisor)
-
-    def world_args(self) -> tuple[list[str], list[str]]:
-        """(listen, connect) of the world."""
-        return [self.world], []
-
-    def supervisor_args(self) -> tuple[list[str], list[str]]:
-        """(listen, connect) of the supervisor."""
-        return [self.supervisor], [self.world_local]
-
-    def agent_args(self) -> tuple[list[str], list[str]]:
-        """(listen, connect) of an agent: no listener, so agents never mesh with each other."""
-        return [], [self.world_local, self.supervisor_local]
+from rant.topology import Topology
 
 
 @dataclass

@@ -23,8 +23,8 @@ from typing import Any, TextIO
 
 from rant.cli import load_or_exit
 from rant.config import Config
-from rant.inprocess import Topology
 from rant.results import assemble_results, print_summary, write_json_atomic
+from rant.topology import Topology
 from rant.transport import free_tcp_endpoint
 
 STOP_GRACE_S = 15.0  # s (wall): how long children get to write outputs after STOP
