@@ -60,6 +60,7 @@ class AgentCore:
         self.handled = 0  # ticks handled, each exactly once and in order by construction
         self.duplicate_ticks = 0
         self.skipped = 0  # ticks the world ran without us (partition or rejoin)
+        self.mind_s = 0.0  # wall seconds inside the mind's step, for the benchmarks
         self.down: dict[int, list[Any]] = defaultdict(list)
         self.pending: dict[int, Sensors] = {}
         self.overdue: Deadline | None = None  # set while waiting for counted radio messages
@@ -126,7 +127,9 @@ class AgentCore:
         assert self.ticks is not None
         t = self.ticks
         sensors = self.pending.pop(t)
+        c0 = time.perf_counter()
         out = self.mind.step(sensors, self.down.pop(t - 1, []), env)
+        self.mind_s += time.perf_counter() - c0
         n_up = 0
         for msg in out.radio_out:
             n_up += self.radio.send(self.pub_up, self.key_up, msg)
@@ -141,6 +144,7 @@ class AgentCore:
         return {"role": "agent", "robot": self.robot, "ticks": self.ticks or 0,
                 "first_tick": self.first_tick, "ticks_handled": self.handled,
                 "duplicate_ticks": self.duplicate_ticks, "ticks_skipped": self.skipped,
+                "mind_s": self.mind_s,
                 **self.counters.as_dict(), "invalid": self.invalid}
 
 

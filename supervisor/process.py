@@ -109,6 +109,7 @@ class SupervisorProcess:
         self.journal: Journal | None = None
         self.checkpoint_every = max(1, round(cfg.faults.checkpoint_period_s / cfg.clock.period_s))
         self.resumed: dict[str, int] | None = None
+        self.judge_s = 0.0  # wall seconds inside the referee, for the benchmarks
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
         self.pub_done = node.publisher(k.supervisor_done(), express=True)
         self.pub_hello = node.publisher(k.hello("supervisor"))
@@ -231,10 +232,12 @@ class SupervisorProcess:
 
     def _finish(self, t: int, live: list[int], publish: bool) -> None:
         """Judge tick ``t``'s messages, answer them, close the tick (``publish`` False: replay)."""
+        c0 = time.perf_counter()
         up = self.up.pop(t, {})
         msgs = [m for r in sorted(up) for m in sorted(up[r], key=lambda m: m.seq)]
         replies = self.judge.handle(t, msgs, live)
         self.judge.end_tick(t)
+        self.judge_s += time.perf_counter() - c0
         n_down = [0] * self.n
         for reply in replies:
             r = reply.robot
@@ -299,7 +302,8 @@ class SupervisorProcess:
         """The supervisor's facts of the run."""
         return {"role": "supervisor", "ticks": self.ticks_done, **self.counters.as_dict(),
                 "invalid": self.codec.invalid, "hotspots": self.judge.hotspots_found,
-                "stop_reason": self.judge.stop_reason, "resumed": self.resumed}
+                "stop_reason": self.judge.stop_reason, "resumed": self.resumed,
+                "judge_s": self.judge_s}
 
 
 def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
