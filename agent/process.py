@@ -163,6 +163,7 @@ class AgentHost:
         self.heard_supervisor = False
         self.stop: Stop | None = None
         self.world_alive = True
+        self.world_lost: Deadline | None = None
         # Declaration order matters: data keys first, hellos last, so hearing a hello
         # implies the data subscriptions were announced before it on the same link.
         for r in robots:
@@ -199,15 +200,22 @@ class AgentHost:
             msg = self.codec.decode(Stop, item.payload)
             if isinstance(msg, Stop):
                 self.stop = msg
-        elif topic == "alive" and not item.alive:
-            self.world_alive = False
+        elif topic == "alive":
+            self.world_alive = item.alive
+            if item.alive:
+                self.world_lost = None
+            elif self.world_lost is None:
+                # Gone for good, or we are cut off: wait for the link to come back.
+                self.world_lost = Deadline(self.cfg.faults.reconnect_timeout_s)
+                log.warning("lost the world; waiting up to %.0f s for it to come back",
+                            self.cfg.faults.reconnect_timeout_s)
 
     def run(self) -> None:
         """Join the run, then step every core whenever its tick is complete, until STOP."""
         startup = Deadline(self.cfg.clock.startup_timeout_s)
         cores = list(self.cores.values())
         while self.stop is None:
-            if not self.world_alive:
+            if self.world_lost is not None and self.world_lost.expired():
                 raise WorldGoneError("world disappeared")
             item = self.node.next(0.5)
             if item is None:

@@ -67,6 +67,7 @@ class FaultsSection:
     checkpoint_period_s: float
     supervisor_restart_timeout_s: float
     supervisor_restarts: int
+    reconnect_timeout_s: float
 
 
 @dataclass(frozen=True)

@@ -178,6 +178,12 @@ class Mission:
         world = self.get("world")
         if world is not None and world.alive():
             world.signal_group(signal.SIGTERM)
+        elif world is not None:
+            # No world, no STOP: tell the others now instead of letting agents wait for
+            # a reconnection that will never come.
+            for c in self.children:
+                if c is not world and c.alive():
+                    c.signal_group(signal.SIGTERM)
         end = time.monotonic() + grace
         for c in self.children:
             c_left = max(0.0, end - time.monotonic())

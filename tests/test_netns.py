@@ -179,3 +179,64 @@ def test_agents_over_lossy_delayed_links(lab: list[Link], tmp_path: Path) -> Non
         pytest.skip(f"this kernel has no netem qdisc (tc: {refused})")
     res = run_remote_mission(lab, tmp_path, ticks=200)
     check(res, 200)
+
+
+def test_agent_partitioned_for_10_s_rejoins_and_catches_up(lab: list[Link],
+                                                            tmp_path: Path) -> None:
+    """Agent 0's only link goes down for 10 s of wall time in the middle of a realtime run."""
+    import json
+    import time
+
+    from runtime_helpers import Observer
+
+    port = free_port_pair()
+    run_id = f"part{os.getpid()}"
+    obs = Observer(run_id, ROBOTS)
+    launch = subprocess.Popen(
+        [sys.executable, str(ROOT / "launch.py"), "--no-agents", "--listen",
+         f"tcp/0.0.0.0:{port}", "--robots", str(ROBOTS), "--duration", "60", "--clock",
+         "realtime", "--set", "clock.realtime_factor=2.0", "--run-id", run_id, "--out",
+         str(tmp_path), "--quiet", "--connect", obs.endpoint], cwd=ROOT,
+        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, start_new_session=True)
+    agents: list[subprocess.Popen[bytes]] = []
+    try:
+        config = wait_line(launch, r"--config (\S+)", 30.0).group(1)
+        for k, ln in enumerate(lab):
+            log = open(tmp_path / f"agent-{k}-netns.log", "wb")  # noqa: SIM115
+            agents.append(subprocess.Popen(
+                ["ip", "netns", "exec", ln.ns, sys.executable, "-m", "agent", "--robot-id",
+                 str(k), "--config", config, "--connect", f"tcp/{ln.host_ip}:{port}",
+                 "--connect", f"tcp/{ln.host_ip}:{port + 1}"], cwd=ROOT, stdout=log,
+                stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "error"}))
+            log.close()
+        obs.wait_tick(150, timeout=60)  # about 2.4 s of wall time into the run
+        sh("ip", "link", "set", lab[0].host, "down")
+        time.sleep(10.0)  # sleep-ok: the fault itself is a 10 s partition
+        sh("ip", "link", "set", lab[0].host, "up")
+        assert launch.wait(timeout=120) == 0, (tmp_path / "logs" / "world.log").read_text()
+        for a in agents:
+            assert a.wait(timeout=60) == 0
+    finally:
+        obs.close()
+        for p in [launch, *agents]:
+            if p.poll() is None:
+                if p is launch:
+                    os.killpg(p.pid, signal.SIGKILL)
+                else:
+                    p.kill()
+                p.wait()
+        if launch.stderr is not None:
+            launch.stderr.close()
+    res = results(tmp_path)
+    assert res["stop_reason"] == "time_limit" and res["ticks"] == round(60 / 0.032)
+    lost = [x for x in res["robots_lost"] if x["robot"] == 0]
+    back = [x["tick"] for x in res["robots_joined"] if x["robot"] == 0]
+    assert len(lost) == 1 and lost[0]["tick"] >= 150
+    assert len(back) == 2 and back[1] > lost[0]["tick"]
+    # The partition lasted 10 s of wall time = 20 s of sim time at factor 2 (625 ticks),
+    # less the lease (3 s) during which the world still waited for the robot.
+    assert back[1] - lost[0]["tick"] > 300
+    st = json.loads((tmp_path / "proc" / "agent-0.json").read_text())
+    assert st["ticks_skipped"] > 300  # it caught up with the world's clock
+    assert st["ticks"] == res["ticks"]
+    assert [x["robot"] for x in res["robots_lost"]] == [0]  # robot 1 never noticed
