@@ -273,5 +273,6 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
                 if save is not None:
                     save(out / f"agent_{r}")
                 write_stats(out / "proc" / f"agent-{r}.json",
-                            {**stats, "wall_time_s": wall, "hosted_with": robots})
+                            {**stats, "wall_time_s": wall, "hosted_with": robots,
+                             "inbox_max": node.max_backlog})
     return code

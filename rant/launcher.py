@@ -23,7 +23,7 @@ from typing import Any, TextIO
 
 from rant.cli import load_or_exit
 from rant.config import Config
-from rant.results import assemble_results, print_summary, write_json_atomic
+from rant.results import assemble_results, print_summary, runtime_facts, write_json_atomic
 from rant.topology import Topology
 from rant.transport import free_tcp_endpoint
 
@@ -344,6 +344,7 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
     results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error)
     results["supervisor_restarts"] = mission.supervisor_restarts
     write_json_atomic(out / "results.json", results)
+    write_json_atomic(out / "runtime.json", runtime_facts(out))
     if error is not None:
         raise LaunchError(error)
     if not quiet:

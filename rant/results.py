@@ -94,6 +94,22 @@ def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted:
     return _clean(results)
 
 
+def runtime_facts(out: Path) -> dict[str, Any]:
+    """How the run ran (CPU, RSS, inbox backlog, tick timing): machine-dependent, so kept
+    out of ``results.json``, which the same seed must reproduce exactly."""
+    proc = out / "proc"
+    per = {p.stem: _read(p) for p in sorted(proc.glob("*.json"))}
+    world = per.get("world", {})
+    return {
+        "max_inbox_backlog": max((d.get("inbox_max", 0) for d in per.values()), default=0),
+        "tick_timing_ms": world.get("timing", {}),
+        "loop_wall_s": world.get("loop_wall_s"),
+        "per_process": {name: {"inbox_max": d.get("inbox_max"), "wall_time_s":
+                               d.get("wall_time_s"), **d.get("resources", {})}
+                        for name, d in per.items()},
+    }
+
+
 def _fmt(v: Any, pct: bool = False) -> str:
     if v is None:
         return "-"

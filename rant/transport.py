@@ -84,6 +84,7 @@ class Node:
     def __init__(self, conf: zenoh.Config) -> None:
         self.session = zenoh.open(conf)
         self.inbox: queue.SimpleQueue[Inbound] = queue.SimpleQueue()
+        self.max_backlog = 0  # deepest inbox seen: stays bounded when the loop keeps up
         self._subs: list[Any] = []
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._tokens: list[zenoh.LivelinessToken] = []
@@ -150,9 +151,13 @@ class Node:
     def next(self, timeout: float) -> Inbound | None:
         """The next inbound sample, or None after ``timeout`` seconds."""
         try:
-            return self.inbox.get(timeout=max(timeout, 0.0))
+            item = self.inbox.get(timeout=max(timeout, 0.0))
         except queue.Empty:
             return None
+        depth = self.inbox.qsize()
+        if depth > self.max_backlog:
+            self.max_backlog = depth  # samples waiting behind this one: the backlog
+        return item
 
     def drain(self) -> list[Inbound]:
         """Everything waiting in the inbox now, without blocking."""

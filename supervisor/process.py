@@ -303,7 +303,7 @@ class SupervisorProcess:
         return {"role": "supervisor", "ticks": self.ticks_done, **self.counters.as_dict(),
                 "invalid": self.codec.invalid, "hotspots": self.judge.hotspots_found,
                 "stop_reason": self.judge.stop_reason, "resumed": self.resumed,
-                "judge_s": self.judge_s}
+                "judge_s": self.judge_s, "inbox_max": self.node.max_backlog}
 
 
 def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),

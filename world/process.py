@@ -369,6 +369,7 @@ class WorldProcess:
             self.joined, "wall_time_s": wall_time_s, "hotspots": self.hotspots,
             "obstacles": [list(o) for o in obstacles], **self.counters.as_dict(),
             "supervisor_events": self.supervisor_events,
+            "inbox_max": self.node.max_backlog,
             "invalid": self.codec.invalid, "timing": self.timing.summary(),
             "loop_wall_s": (time.monotonic() - self.loop_started) if self.loop_started else 0.0,
         })
