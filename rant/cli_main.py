@@ -64,6 +64,8 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--in-process", action="store_true",
                    help="run serially in this process (debugging; no isolation)")
     e.add_argument("--no-plots", action="store_true", help="skip the figures")
+    e.add_argument("--retry-failed", action="store_true",
+                   help="keep the runs OUT/runs.csv has as ok; run only failed or missing ones")
     r = sub.add_parser("report", help="rebuild report.md and figures from an experiment folder")
     r.add_argument("out", type=Path)
     r.add_argument("--no-plots", action="store_true")
@@ -96,7 +98,8 @@ def _experiment(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
     print(f"rant: {args.name}: {len(specs)} runs, {jobs} at a time, into {out}",
           file=sys.stderr)
     records, report = run_experiment(args.name, seeds, out, jobs, overrides,
-                                     args.robots_list, execute, plots=not args.no_plots)
+                                     args.robots_list, execute, plots=not args.no_plots,
+                                     retry_failed=args.retry_failed)
     ok = sum(r["status"] == "ok" for r in records)
     print(f"rant: {ok}/{len(specs)} runs ok; report {report}", file=sys.stderr)
     return 0 if ok else 1

@@ -165,3 +165,23 @@ def test_cli_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
             main(argv)
         assert exc.value.code == 2, argv
     assert "bogus" in capsys.readouterr().err
+
+
+def test_retry_failed_reruns_only_the_failed_runs(tmp_path: Path) -> None:
+    run_experiment("coordination", [1, 2, 3], tmp_path, execute=_coordination_fake,
+                   progress=None, plots=False)
+    ran: list[str] = []
+
+    def fixed(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
+        ran.append(spec.name)
+        res = results_dict(5, spec.seed, {"redundancy": 0.6, "blob_recall": 0.5})
+        write_run(run_dir, robots=2, seed=spec.seed, ticks=40, results=res)
+        return res
+
+    records, _ = run_experiment("coordination", [1, 2, 3], tmp_path, execute=fixed,
+                                progress=None, plots=False, retry_failed=True)
+    assert ran == ["off-s003"]
+    assert [r["status"] for r in records] == ["ok"] * 6
+    assert [Path(str(r["run_dir"])).name for r in records] == [
+        "on-s001", "on-s002", "on-s003", "off-s001", "off-s002", "off-s003"]
+    assert len(read_csv(tmp_path / "runs.csv")) == 6

@@ -204,14 +204,28 @@ def run_specs(specs: Sequence[RunSpec], out_dir: Path, execute: Execute, jobs: i
     return [records[k] for k in sorted(records)]
 
 
+def kept_records(out_dir: Path, specs: Sequence[RunSpec]) -> dict[str, dict[str, Any]]:
+    """Records of ``out_dir/runs.csv`` that finished ok, by run name (for ``--retry-failed``)."""
+    from rant.experiments.records import read_csv
+
+    path = out_dir / "runs.csv"
+    if not path.exists():
+        return {}
+    names = {str(Path(s.name)) for s in specs}
+    return {Path(str(r["run_dir"])).name: r for r in read_csv(path)
+            if r.get("status") == "ok" and Path(str(r["run_dir"])).name in names}
+
+
 def run_experiment(name: str, seeds: Sequence[int], out_dir: Path, jobs: int = 1,
                    overrides: Sequence[str] = (), robots: Sequence[int] | None = None,
                    execute: Execute | None = None, progress: TextIO | None = sys.stderr,
-                   plots: bool = True) -> tuple[list[dict[str, Any]], Path]:
+                   plots: bool = True, retry_failed: bool = False,
+                   ) -> tuple[list[dict[str, Any]], Path]:
     """Grid, run, then write runs.csv, report.md and figures under ``out_dir``.
 
     Returns the records and the report's path. ``execute`` defaults to a
-    :class:`SubprocessExecutor` calling ``rant.launcher.run_mission``.
+    :class:`SubprocessExecutor` calling ``rant.launcher.run_mission``. ``retry_failed``
+    keeps the runs ``out_dir/runs.csv`` already has as ok and runs only the others.
     """
     from rant.experiments.definitions import experiment, grid
     from rant.experiments.report import write_report
@@ -223,6 +237,11 @@ def run_experiment(name: str, seeds: Sequence[int], out_dir: Path, jobs: int = 1
         {"experiment": name, "seeds": list(seeds), "overrides": list(overrides),
          "robots": list(robots) if robots else None, "jobs": jobs,
          "runs": [s.name for s in specs]}, indent=1), encoding="utf-8")
-    records = run_specs(specs, out_dir, execute or SubprocessExecutor(), jobs, progress)
+    kept = kept_records(out_dir, specs) if retry_failed else {}
+    todo = [s for s in specs if s.name not in kept]
+    fresh = {r["run_dir"]: r for r in run_specs(todo, out_dir, execute or SubprocessExecutor(),
+                                                jobs, progress)}
+    by_name = {**kept, **{Path(str(k)).name: v for k, v in fresh.items()}}
+    records = [by_name[s.name] for s in specs if s.name in by_name]
     write_csv(records, out_dir / "runs.csv")
     return records, write_report(exp, records, out_dir, seeds, plots)
