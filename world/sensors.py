@@ -106,20 +106,88 @@ class RayCaster:
         reach = float(np.hypot(layout.fwd, layout.left).max() + layout.range_m.max())
         self.circle_r2 = (reach + self.cr) ** 2
         self.robot_r2 = (reach + math.hypot(half_length, half_width)) ** 2
-        self._masks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._masks: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._halves: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.cx_col = self.cx[:, None]
+        self.cy_col = self.cy[:, None]
+        self.cr2_col = (self.cr * self.cr)[:, None]
 
-    def _mask(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Off-diagonal pairs (n, n) and, per ray, inf on its own robot's column (16n, n)."""
+    def _mask(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Tables for ``n`` robots: off-diagonal pairs, own-box exits and squared reaches.
+
+        ``own`` is laid out (box, ray), (n, 16n), -inf where the ray is the box's own robot's:
+        its exit distance is forced below every entry, so the ray misses its own body.
+        ``reach`` holds the squared reach of each circle, then of each robot, (k + n,).
+        """
         if n not in self._masks:
             eye = np.eye(n, dtype=bool)
-            own = np.where(np.repeat(eye, IR_COUNT, axis=0), np.inf, 0.0)
-            self._masks[n] = (~eye, own)
+            own = np.where(np.repeat(eye, IR_COUNT, axis=1), -np.inf, np.inf)
+            reach = np.concatenate((self.circle_r2, np.full(n, self.robot_r2)))
+            self._masks[n] = (~eye, own, reach)
         return self._masks[n]
 
-    def cast(self, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> np.ndarray:
-        """Distance (m) seen by each ray, (n, 16); inf where nothing is within its range.
+    def _half_sizes(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(-hl, -hw, -hl, ...)`` and ``(hl, hw, hl, ...)`` of length 2m, for m rays."""
+        if m not in self._halves:
+            h = np.tile((self.hl, self.hw), m)
+            self._halves[m] = (-h, h)
+        return self._halves[m]
 
-        Points and directions are complex numbers, so a rotation is one numpy call.
+    def _slab(self, lo: np.ndarray, lu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Entry and exit distances of rays in box frames (complex origin lo, direction lu).
+
+        The slab test of :func:`world.geometry.ray_box_local`, element for element, with x
+        and y interleaved (a complex array viewed as floats) so each step is one numpy call.
+        Returns (entry clipped at 0, exit), both of ``lo``'s shape.
+        """
+        lov = lo.view(np.float64)
+        neg, pos = self._half_sizes(lov.shape[-1] // 2)
+        inv = 1.0 / lu.view(np.float64)  # +-inf for an axis-parallel ray
+        a = (neg - lov) * inv
+        b = (pos - lov) * inv
+        lo_t = np.minimum(a, b)
+        hi_t = np.maximum(a, b)
+        t = np.maximum(np.maximum(lo_t[..., 0::2], lo_t[..., 1::2]), 0.0)
+        return t, np.minimum(hi_t[..., 0::2], hi_t[..., 1::2])
+
+    def _circles(self, ov: np.ndarray, uv: np.ndarray) -> np.ndarray:
+        """Nearest circle along every ray, (16n,); rays as interleaved (x, y) floats (n, 32).
+
+        :func:`world.geometry.ray_circle` element for element, on a (circles, rays) table
+        reduced along its first axis, the fast direction. Its own function, so its large
+        temporaries are freed before the robots' tables are built.
+        """
+        ox = ov[:, 0::2].reshape(1, -1)
+        oy = ov[:, 1::2].reshape(1, -1)
+        dx = uv[:, 0::2].reshape(1, -1)
+        dy = uv[:, 1::2].reshape(1, -1)
+        fx = ox - self.cx_col
+        fy = oy - self.cy_col
+        b = fx * dx + fy * dy
+        c = fx * fx + fy * fy - self.cr2_col
+        disc = b * b - c
+        root = np.sqrt(np.maximum(disc, 0.0))
+        t = np.where(c <= 0.0, 0.0, -b - root)
+        d = np.where((disc > 0.0) & (t >= 0.0), t, np.inf)  # a grazing ray misses
+        return np.minimum.reduce(d, axis=0)
+
+    def _boxes_dense(self, o: np.ndarray, u: np.ndarray, z: np.ndarray, e: np.ndarray,
+                     own: np.ndarray) -> np.ndarray:
+        """Nearest other robot's box along every ray, (16n,): all (ray, box) pairs."""
+        ec = e.conj()
+        lo = (o.reshape(-1, 1) - z) * ec  # every ray in every robot's box frame (16n, n)
+        lu = u.reshape(-1, 1) * ec
+        t_in, t_out = self._slab(lo, lu)
+        # (boxes, rays), contiguous, so the minimum runs along the first axis.
+        t_in = t_in.T.copy()
+        t_out = np.minimum(t_out.T, own)
+        return np.minimum.reduce(np.where(t_out >= t_in, t_in, np.inf), axis=0)
+
+    def _cast_pairs(self, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """:meth:`cast` for more than ``dense_max`` robots: robots' boxes as close pairs.
+
+        At these sizes memory traffic, not the number of numpy calls, sets the cost; x and
+        y as separate strided views and per-call temporaries measured fastest.
         """
         n = len(x)
         z = x + 1j * y
@@ -137,26 +205,47 @@ class RayCaster:
                 d = ray_circle(ox.reshape(-1, 1), oy.reshape(-1, 1), dx.reshape(-1, 1),
                                dy.reshape(-1, 1), self.cx, self.cy, self.cr)
                 t = np.minimum(t, d.min(axis=1).reshape(n, IR_COUNT))
-        if n > 1:
-            f = z[:, None] - z
-            off, own = self._mask(n)
-            near = (f.real * f.real + f.imag * f.imag < self.robot_r2) & off
-            if n <= self.dense_max:
-                if near.any():
-                    # Every ray in every robot's box frame: (16n, n) tables.
-                    ec = e.conj()
-                    lo = (o.reshape(-1, 1) - z) * ec
-                    lu = u.reshape(-1, 1) * ec
-                    d = ray_box_local(lo.real, lo.imag, lu.real, lu.imag, self.hl, self.hw)
-                    t = np.minimum(t, (d + own).min(axis=1).reshape(n, IR_COUNT))
-            else:
-                i, j = np.nonzero(near)
-                if len(i):
-                    ec = e[j, None].conj()
-                    lo = (o[i] - z[j, None]) * ec
-                    lu = u[i] * ec
-                    _fold(t, i, ray_box_local(lo.real, lo.imag, lu.real, lu.imag,
-                                              self.hl, self.hw))
+        f = z[:, None] - z
+        near = (f.real * f.real + f.imag * f.imag < self.robot_r2) & self._mask(n)[0]
+        i, j = np.nonzero(near)
+        if len(i):
+            ec = e[j, None].conj()
+            lo = (o[i] - z[j, None]) * ec
+            lu = u[i] * ec
+            _fold(t, i, ray_box_local(lo.real, lo.imag, lu.real, lu.imag, self.hl, self.hw))
+        return np.where(t < self.range_m, t, np.inf)
+
+    @np.errstate(divide="ignore", invalid="ignore")
+    def cast(self, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Distance (m) seen by each ray, (n, 16); inf where nothing is within its range.
+
+        Points and directions are complex numbers, so a rotation is one numpy call. The
+        complex products keep their array shapes: numpy may fuse a complex multiply (FMA)
+        depending on layout, and the results must not change in the last bit.
+        """
+        n = len(x)
+        if n > self.dense_max:
+            return self._cast_pairs(x, y, phi)
+        z = x + 1j * y
+        e = np.exp(1j * phi)
+        e1 = e[:, None]
+        o = z[:, None] + e1 * self.mount  # ray origins (n, 16)
+        u = e1 * self.heading  # unit directions (n, 16)
+        ov = o.view(np.float64)  # (n, 32): x, y interleaved
+        uv = u.view(np.float64)
+        w = (np.copysign(self.half, uv) - ov) / uv
+        t = np.maximum(np.minimum(w[:, 0::2], w[:, 1::2]), 0.0)
+        # One distance table from every robot to every circle and robot: which are in reach.
+        _, own, reach = self._mask(n)
+        f = z[:, None] - np.concatenate((self.cz, z))
+        near = f.real * f.real + f.imag * f.imag < reach
+        k = len(self.cx)
+        if k and np.count_nonzero(near[:, :k]):
+            t = np.minimum(t, self._circles(ov, uv).reshape(n, IR_COUNT))
+        # The diagonal is each robot itself.
+        if n > 1 and np.count_nonzero(near[:, k:]) > n:
+            d = self._boxes_dense(o, u, z, e, own)
+            t = np.minimum(t, d.reshape(n, IR_COUNT))
         return np.where(t < self.range_m, t, np.inf)
 
 
