@@ -85,9 +85,10 @@ class DiffDrive:
         self.enc += total * self.dt
         self.omega = om[-1]
         ground = total * (self.r * (1.0 - self.slip) / len(om))
-        gl = ground[:, 0]
-        gr = ground[:, 1]
-        return (0.5 * (gl + gr)).tolist(), ((gr - gl) / self.track).tolist()
+        # Per-robot scalars in Python floats: the same IEEE operations, fewer numpy calls.
+        track = self.track
+        g = ground.tolist()
+        return [0.5 * (gl + gr) for gl, gr in g], [(gr - gl) / track for gl, gr in g]
 
     def take_encoders(self) -> np.ndarray:
         """Wheel rotation (rad) of each wheel since the last call, (n, 2); resets the count."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk_cffi import lib as _cp
 
 from rant.config import Config
 from rant.rng import stream
@@ -23,7 +24,6 @@ from world.sensors import (
     IRLayout,
     RayCaster,
     cast_reference,
-    compass_readings,
     gps_readings,
     ir_readings,
     wrap_angle,
@@ -31,6 +31,8 @@ from world.sensors import (
 from world.terrain import TerrainField
 
 HALF_PI = 0.5 * math.pi
+PI = math.pi
+TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,6 +86,9 @@ class WorldSim:
         self._rng_dropout = rng("gps_dropout")
         self._rng_compass = rng("compass")
         self.ticks = 0
+        # Chipmunk handles: per-tick body reads and writes skip pymunk's Python wrappers.
+        self._handles = [b._body for b in self.bodies]
+        self._space_handle = self.space._space
         self._read_state()
 
     @property
@@ -109,33 +114,47 @@ class WorldSim:
         self.drive.enable(robot)
 
     def _read_state(self) -> None:
-        """Cache positions (m) and pymunk angles (rad) of all bodies, arrays of shape (n,)."""
+        """Cache positions (m) and pymunk angles (rad) of all bodies, arrays of shape (n,).
+
+        Called after anything that moves a body; :meth:`step` relies on the cached angles.
+        """
+        get_pos = _cp.cpBodyGetPosition
+        get_angle = _cp.cpBodyGetAngle
         rows = []
-        for b in self.bodies:
-            p = b.position
-            rows.append((p.x, p.y, b.angle))
+        for h in self._handles:
+            p = get_pos(h)
+            rows.append((p.x, p.y, get_angle(h)))
         a = np.array(rows).reshape(-1, 3)
+        self._xy = a[:, :2]
         self._x = a[:, 0]
         self._y = a[:, 1]
         self._phi = a[:, 2]
+        self._angles = [r[2] for r in rows]
 
     def step(self) -> None:
         """Advance one control period in ``physics_substeps`` fixed physics steps."""
-        self.drive.update_slip(self.terrain.multiplier(self._x, self._y))
+        self.drive.update_slip(self.terrain.multiplier_xy(self._xy))
         v, w = self.drive.tick()
         # Body velocity set once per tick along the chord of its arc (heading at mid-tick):
         # exact to third order in the turn angle; the substeps resolve contacts.
         half_t = 0.5 * self.cfg.clock.period_s
         cos = math.cos
         sin = math.sin
-        for b, vi, wi in zip(self.bodies, v, w, strict=True):
-            a = b.angle + wi * half_t
-            b.velocity = (vi * cos(a), vi * sin(a))
-            b.angular_velocity = wi
-        space = self.space
+        set_velocity = _cp.cpBodySetVelocity
+        set_spin = _cp.cpBodySetAngularVelocity
+        for h, phi, vi, wi in zip(self._handles, self._angles, v, w, strict=True):
+            a = phi + wi * half_t
+            set_velocity(h, (vi * cos(a), vi * sin(a)))
+            set_spin(h, wi)
         dt = self.dt
-        for _ in range(self.substeps):
-            space.step(dt)
+        # The first substep through pymunk keeps its bookkeeping (checks, deferred adds and
+        # removals, post-step callbacks: none are queued between substeps); the rest are the
+        # same chipmunk call without the wrapper.
+        self.space.step(dt)
+        step = _cp.cpSpaceStep
+        handle = self._space_handle
+        for _ in range(self.substeps - 1):
+            step(handle, dt)
         self._read_state()
         self.ticks += 1
 
@@ -143,16 +162,20 @@ class WorldSim:
         """Every robot's sensors now; GPS only on ticks that are multiples of its period."""
         s = self.cfg.world.sensors
         x, y, phi = self._x, self._y, self._phi
-        theta = HALF_PI - phi
         enc = self.drive.take_encoders().tolist()
-        compass = compass_readings(theta, s, self._rng_compass).tolist()
+        # compass_readings, per robot in Python floats (the same IEEE operations; Python's
+        # float % is numpy's remainder): fewer numpy calls for a handful of robots.
+        sigma = s.compass_sigma_rad
+        noise = self._rng_compass.standard_normal(self.n_robots).tolist()
+        compass = [((HALF_PI - p) + sigma * z + PI) % TWO_PI - PI
+                   for p, z in zip(self._angles, noise, strict=True)]
         if tick % self.gps_every == 0:
             gps = gps_readings(x, y, s, self._rng_gps, self._rng_dropout)
         else:
             gps = [None] * self.n_robots
         ir = ir_readings(self.caster.cast(x, y, phi), self.layout, s, self._rng_ir)
-        return [SensorReading(enc[i][0], enc[i][1], compass[i], gps[i], ir[i])
-                for i in range(self.n_robots)]
+        return [SensorReading(e[0], e[1], c, g, r)
+                for e, c, g, r in zip(enc, compass, gps, ir, strict=True)]
 
     def true_pose(self, robot: int) -> tuple[float, float, float]:
         """True (x, y, theta) in m and rad, theta from +y towards +x, wrapped to [-pi, pi)."""

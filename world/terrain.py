@@ -30,3 +30,9 @@ class TerrainField:
         i = np.minimum(np.maximum(((x + self.half) / self.cell_m).astype(np.intp), 0), last)
         j = np.minimum(np.maximum(((y + self.half) / self.cell_m).astype(np.intp), 0), last)
         return self.grid[i, j]
+
+    def multiplier_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`multiplier` of positions given as rows (x, y), (n, 2): fewer numpy calls."""
+        ij = np.minimum(np.maximum(((xy + self.half) / self.cell_m).astype(np.intp), 0),
+                        self.cells - 1)
+        return self.grid[ij[:, 0], ij[:, 1]]
