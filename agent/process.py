@@ -29,6 +29,8 @@ from rant.transport import Deadline, Inbound, Node, make_config
 
 log = logging.getLogger("rant.agent")
 
+READY_REPEAT_S = 0.5  # s (wall): a waiting agent repeats READY at most this often
+
 
 class Mind(Protocol):
     """What the agent loop needs of a robot's mind (agent.brain.Brain implements it)."""
@@ -164,6 +166,8 @@ class AgentHost:
         self.stop: Stop | None = None
         self.world_alive = True
         self.world_lost: Deadline | None = None
+        self.need_ready = True  # answer hellos with READY until the world admits us
+        self.next_ready = 0.0
         # Declaration order matters: data keys first, hellos last, so hearing a hello
         # implies the data subscriptions were announced before it on the same link.
         for r in robots:
@@ -180,6 +184,7 @@ class AgentHost:
         topic, _, robot = item.topic.partition("/")
         if topic == "sensors":
             self.cores[int(robot)].accept_sensors(item.payload)
+            self.need_ready = False  # admitted: answering every hello would only load the world
         elif topic == "down":
             self.cores[int(robot)].accept_down(item.payload)
         elif topic == "hello":
@@ -189,7 +194,12 @@ class AgentHost:
                     self.heard_world = True
                 else:
                     self.heard_supervisor = True
-                if self.heard_world and self.heard_supervisor and self.env is not None:
+                now = time.monotonic()
+                if (self.need_ready and self.heard_world and self.heard_supervisor
+                        and self.env is not None and now >= self.next_ready):
+                    # READY is reliable; repeating it faster than this only floods the world
+                    # while a hundred agents join.
+                    self.next_ready = now + READY_REPEAT_S
                     for core in self.cores.values():
                         put(core.pub_ready, "", Ready(role="agent", id=core.robot))
         elif topic == "env":
@@ -205,6 +215,7 @@ class AgentHost:
             if item.alive:
                 self.world_lost = None
             elif self.world_lost is None:
+                self.need_ready = True  # the world will have dropped us: ask to rejoin
                 # Gone for good, or we are cut off: wait for the link to come back.
                 self.world_lost = Deadline(self.cfg.faults.reconnect_timeout_s)
                 log.warning("lost the world; waiting up to %.0f s for it to come back",
