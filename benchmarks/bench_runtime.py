@@ -63,6 +63,12 @@ def run(robots: int, seconds: float, per_process: int, seed: int) -> dict[str, A
         rows = kinds[kind]
         return sum(r["resources"]["cpu_s"] for r in rows) / len(rows) * per_tick
 
+    # Robots sharing a process each report that whole process's resources: count each
+    # host once.
+    hosts_cpu = {tuple(a.get("hosted_with") or [a["robot"]]): a["resources"]["cpu_s"]
+                 for a in agents}
+    host_cpu_ms = sum(hosts_cpu.values()) / len(hosts_cpu) * per_tick
+
     def rss(kind: str) -> float:
         return max(r["resources"]["peak_rss_mib"] for r in kinds[kind])
 
@@ -71,8 +77,9 @@ def run(robots: int, seconds: float, per_process: int, seed: int) -> dict[str, A
         "ticks": ticks, "sim_s": res["sim_time_s"], "wall_total_s": wall_total,
         "rtf": res["sim_time_s"] / loop, "ms_per_tick": wall_ms,
         "cpu_ms_per_tick": {"world": cpu("world"), "supervisor": cpu("supervisor"),
-                            "agent_host": cpu("agent") * min(per_process, robots),
-                            "all": cpu("world") + cpu("supervisor") + cpu("agent") * robots},
+                            "agent_host": host_cpu_ms,
+                            "all": cpu("world") + cpu("supervisor")
+                            + sum(hosts_cpu.values()) * per_tick},
         "peak_rss_mib": {"world": rss("world"), "supervisor": rss("supervisor"),
                          "agent": rss("agent")},
         "split_ms": {"world_sense": timing["sense"], "world_step": timing["step"],
