@@ -209,6 +209,11 @@ class SupervisorProcess:
         if not self._wait(lambda: t in self.starts, None):
             return False
         live = [r for r in self.starts[t].live if r not in self.dead]
+        if any(k > t for k in self.starts):
+            # The world starts t+1 only after our done(t): a previous incarnation finished t
+            # and died before journaling it. Redo t silently from the journal's messages.
+            self._finish(t, live, publish=False)
+            return True
 
         def complete() -> bool:
             done = self.done.get(t, {})
@@ -255,7 +260,7 @@ class SupervisorProcess:
         self.done.pop(t, None)
         self.tick = t + 1
         self.ticks_done = t + 1
-        if publish and self.journal is not None:
+        if self.journal is not None:  # None while replaying: those records exist already
             self.journal.add(KIND_DONE, np.asarray(live, "<i4").tobytes(), t)
             if self.tick % self.checkpoint_every == 0:
                 save_snapshot(self.run_dir, self.snapshot())
