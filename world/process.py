@@ -225,7 +225,11 @@ class WorldProcess:
         self.resync_tick = t
         self.supervisor_events.append({"event": "rejoined", "tick": t})
         log.warning("supervisor rejoined at tick %d", t)
-        put(self.pub_tick, "", TickStart(tick=t, live=sorted(self.live)))
+        self._resend(waiting)
+
+    def _resend(self, waiting: dict[str, Any]) -> None:
+        """Re-send this tick's start and the commands so far (idempotent at the supervisor)."""
+        put(self.pub_tick, "", TickStart(tick=self.tick, live=sorted(self.live)))
         for r, payload in sorted(waiting["raw"].items()):
             self.pub_cmd_copy[r].put(payload)
 
@@ -306,6 +310,11 @@ class WorldProcess:
                 log.warning("tick %d: still waiting for robots %s, supervisor done=%s",
                             t, missing, waiting["sdone"] is not None)
                 stall = Deadline(self.cfg.clock.message_timeout_s)
+                if self.supervisor_events and self.supervisor_alive and waiting["sdone"] is None:
+                    # After a supervisor restart a stalled tick is re-sent: the new one may
+                    # have subscribed after it went out.
+                    self.resync_tick = t
+                    self._resend(waiting)
             if (not self.supervisor_alive and waiting["sdone"] is None
                     and self.supervisor_deadline is not None
                     and self.supervisor_deadline.expired()):
