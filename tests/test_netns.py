@@ -17,7 +17,7 @@ import signal
 import socket
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -118,14 +118,15 @@ def wait_line(proc: subprocess.Popen[bytes], pattern: str, timeout: float) -> re
     raise TimeoutError(f"no line matching {pattern!r} within {timeout} s: {text}")
 
 
-def run_remote_mission(links: list[Link], out: Path, ticks: int) -> dict:
-    """World + supervisor here, agent K in namespace K; the results of the run."""
+def run_remote_mission(links: list[Link], out: Path, args: list[str],
+                       during: Callable[[], None] | None = None) -> dict:
+    """World + supervisor here, agent K in namespace K; ``during`` runs once all agents
+    are started (fault injection); the results of the run."""
     port = free_port_pair()
     launch = subprocess.Popen(
         [sys.executable, str(ROOT / "launch.py"), "--no-agents", "--listen",
-         f"tcp/0.0.0.0:{port}", "--robots", str(ROBOTS), "--duration", str(ticks * 0.032),
-         "--weather", "rain", "--run-id", f"netns{os.getpid()}", "--out", str(out),
-         "--quiet"], cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+         f"tcp/0.0.0.0:{port}", "--robots", str(ROBOTS), "--out", str(out), "--quiet",
+         *args], cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
         start_new_session=True)
     agents: list[subprocess.Popen[bytes]] = []
     try:
@@ -138,9 +139,11 @@ def run_remote_mission(links: list[Link], out: Path, ticks: int) -> dict:
                  "--connect", f"tcp/{ln.host_ip}:{port + 1}"], cwd=ROOT, stdout=log,
                 stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "error"}))
             log.close()
-        assert launch.wait(timeout=90) == 0, (out / "logs" / "world.log").read_text()
+        if during is not None:
+            during()
+        assert launch.wait(timeout=120) == 0, (out / "logs" / "world.log").read_text()
         for a in agents:
-            assert a.wait(timeout=30) == 0
+            assert a.wait(timeout=60) == 0
     finally:
         for p in [launch, *agents]:
             if p.poll() is None:
@@ -152,6 +155,12 @@ def run_remote_mission(links: list[Link], out: Path, ticks: int) -> dict:
         if launch.stderr is not None:
             launch.stderr.close()
     return results(out)
+
+
+def mission_args(ticks: int) -> list[str]:
+    """A rain mission of ``ticks`` ticks with a run id of its own."""
+    return ["--duration", str(ticks * 0.032), "--weather", "rain", "--run-id",
+            f"netns{os.getpid()}"]
 
 
 def check(res: dict, ticks: int) -> None:
@@ -169,7 +178,7 @@ def test_agents_in_other_namespaces_join_over_veth(lab: list[Link], tmp_path: Pa
     for ln in lab:  # the namespaces really are separate: no route but the veth
         assert ln.ns_ip in sh("ip", "-4", "addr", "show", ns=ln.ns).stdout
         assert ln.ns_ip not in sh("ip", "-4", "addr", "show").stdout
-    res = run_remote_mission(lab, tmp_path, ticks=250)
+    res = run_remote_mission(lab, tmp_path, mission_args(250))
     check(res, 250)
 
 
@@ -177,7 +186,7 @@ def test_agents_over_lossy_delayed_links(lab: list[Link], tmp_path: Path) -> Non
     refused = netem(lab, loss_pct=2.0, delay_ms=3)
     if refused is not None:
         pytest.skip(f"this kernel has no netem qdisc (tc: {refused})")
-    res = run_remote_mission(lab, tmp_path, ticks=200)
+    res = run_remote_mission(lab, tmp_path, mission_args(200))
     check(res, 200)
 
 
@@ -189,44 +198,21 @@ def test_agent_partitioned_for_10_s_rejoins_and_catches_up(lab: list[Link],
 
     from runtime_helpers import Observer
 
-    port = free_port_pair()
     run_id = f"part{os.getpid()}"
     obs = Observer(run_id, ROBOTS)
-    launch = subprocess.Popen(
-        [sys.executable, str(ROOT / "launch.py"), "--no-agents", "--listen",
-         f"tcp/0.0.0.0:{port}", "--robots", str(ROBOTS), "--duration", "60", "--clock",
-         "realtime", "--set", "clock.realtime_factor=2.0", "--run-id", run_id, "--out",
-         str(tmp_path), "--quiet", "--connect", obs.endpoint], cwd=ROOT,
-        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, start_new_session=True)
-    agents: list[subprocess.Popen[bytes]] = []
-    try:
-        config = wait_line(launch, r"--config (\S+)", 30.0).group(1)
-        for k, ln in enumerate(lab):
-            log = open(tmp_path / f"agent-{k}-netns.log", "wb")  # noqa: SIM115
-            agents.append(subprocess.Popen(
-                ["ip", "netns", "exec", ln.ns, sys.executable, "-m", "agent", "--robot-id",
-                 str(k), "--config", config, "--connect", f"tcp/{ln.host_ip}:{port}",
-                 "--connect", f"tcp/{ln.host_ip}:{port + 1}"], cwd=ROOT, stdout=log,
-                stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "error"}))
-            log.close()
+
+    def partition() -> None:
         obs.wait_tick(150, timeout=60)  # about 2.4 s of wall time into the run
         sh("ip", "link", "set", lab[0].host, "down")
         time.sleep(10.0)  # sleep-ok: the fault itself is a 10 s partition
         sh("ip", "link", "set", lab[0].host, "up")
-        assert launch.wait(timeout=120) == 0, (tmp_path / "logs" / "world.log").read_text()
-        for a in agents:
-            assert a.wait(timeout=60) == 0
+
+    try:
+        run_remote_mission(lab, tmp_path, [
+            "--duration", "60", "--clock", "realtime", "--set", "clock.realtime_factor=2.0",
+            "--run-id", run_id, "--connect", obs.endpoint], during=partition)
     finally:
         obs.close()
-        for p in [launch, *agents]:
-            if p.poll() is None:
-                if p is launch:
-                    os.killpg(p.pid, signal.SIGKILL)
-                else:
-                    p.kill()
-                p.wait()
-        if launch.stderr is not None:
-            launch.stderr.close()
     res = results(tmp_path)
     assert res["stop_reason"] == "time_limit" and res["ticks"] == round(60 / 0.032)
     lost = [x for x in res["robots_lost"] if x["robot"] == 0]
