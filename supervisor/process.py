@@ -110,6 +110,9 @@ class SupervisorProcess:
         self.checkpoint_every = max(1, round(cfg.faults.checkpoint_period_s / cfg.clock.period_s))
         self.resumed: dict[str, int] | None = None
         self.judge_s = 0.0  # wall seconds inside the referee, for the benchmarks
+        self.agents_seen: set[int] = set()  # agents whose liveliness token we see
+        self.rejoin_expect: set[int] = set()  # after --resume: agents of the last tick
+        self.rejoin_wait: Deadline | None = None
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
         self.pub_done = node.publisher(k.supervisor_done(), express=True)
         self.pub_hello = node.publisher(k.hello("supervisor"))
@@ -157,7 +160,8 @@ class SupervisorProcess:
             if isinstance(self.codec.decode(Hello, item.payload), Hello):
                 put(self.pub_env, "", self.env)
                 put(self.pub_hello, "", Hello(role="supervisor", robots=self.n))
-                put(self.pub_ready, "", Ready(role="supervisor", id=0))
+                if self._links_up():
+                    put(self.pub_ready, "", Ready(role="supervisor", id=0))
         elif topic == "stop":
             msg = self.codec.decode(Stop, item.payload)
             if isinstance(msg, Stop):
@@ -167,6 +171,7 @@ class SupervisorProcess:
             role, ident = parts[-2], parts[-1]
             if role == "agent" and ident.isdigit():
                 (self.dead.add if not item.alive else self.dead.discard)(int(ident))
+                (self.agents_seen.add if item.alive else self.agents_seen.discard)(int(ident))
             elif role == "world" and not item.alive:
                 self.world_alive = False
 
@@ -266,6 +271,17 @@ class SupervisorProcess:
                 save_snapshot(self.run_dir, self.snapshot())
                 self.journal.restart()
 
+    def _links_up(self) -> bool:
+        """After a restart, READY waits until the agents of the last tick are linked to us
+        (their tokens seen), so the world's resync does not outrun their links; a robot
+        that is gone for good only delays it by ``clock.message_timeout_s``."""
+        if self.rejoin_wait is None:
+            return True
+        if self.rejoin_expect <= self.agents_seen or self.rejoin_wait.expired():
+            self.rejoin_wait = None
+            return True
+        return False
+
     def snapshot(self) -> dict[str, Any]:
         """Everything a restarted supervisor needs to carry on from the next tick."""
         return {"tick": self.tick, "judge": self.judge, "counters": self.counters,
@@ -291,6 +307,10 @@ class SupervisorProcess:
             else:
                 self._accept(kind, payload, None)
         self.journal = journal
+        last = max(self.starts) if self.starts else None
+        if last is not None:
+            self.rejoin_expect = set(self.starts[last].live)
+            self.rejoin_wait = Deadline(self.cfg.clock.message_timeout_s)
         self.resumed = {"from_tick": rec.state["tick"] if rec.state else 0,
                         "replayed_ticks": replayed, "resumed_at_tick": self.tick}
         log.warning("resumed at tick %d (%d ticks replayed from the journal)", self.tick,
