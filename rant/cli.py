@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from rant.config import Config, ConfigError, load_config
+from rant.config import Config, ConfigError, load_config, override
 
 
 def add_common_args(parser: argparse.ArgumentParser) -> None:
@@ -35,18 +35,10 @@ def add_common_args(parser: argparse.ArgumentParser) -> None:
 
 def overrides_from_args(args: argparse.Namespace) -> list[str]:
     """The ``--set`` style overrides implied by the common flags."""
-    out: list[str] = []
-    if args.mode:
-        out.append(f'transport.mode="{args.mode}"')
-    if args.zenoh_config:
-        out.append(f'transport.zenoh_config="{args.zenoh_config}"')
-    if args.run_id is not None:
-        out.append(f'run.run_id="{args.run_id}"')
-    if args.seed is not None:
-        out.append(f"run.seed={args.seed}")
-    if args.out is not None:
-        out.append(f'run.out="{args.out}"')
-    return out
+    flags = {"mode": "transport.mode", "zenoh_config": "transport.zenoh_config",
+             "run_id": "run.run_id", "seed": "run.seed", "out": "run.out"}
+    return [override(key, getattr(args, flag)) for flag, key in flags.items()
+            if getattr(args, flag) is not None]
 
 
 def load_or_exit(path: str | None, overrides: Sequence[str], prog: str) -> Config:

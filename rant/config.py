@@ -419,6 +419,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.split("."), value
 
 
+def override(key: str, value: Any) -> str:
+    """``section.key=value`` with ``value`` written as TOML, so any path or text survives."""
+    return f"{key}={tomli_w.dumps({'v': value}).split('=', 1)[1].strip()}"
+
+
 def _nest(path: list[str], value: Any) -> dict[str, Any]:
     out: dict[str, Any] = {path[-1]: value}
     for part in reversed(path[:-1]):

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from rant.cli import load_or_exit
-from rant.config import Config
+from rant.config import Config, override
 from rant.results import assemble_results, print_summary, runtime_facts, write_json_atomic
 from rant.topology import Topology
 from rant.transport import free_tcp_endpoint
@@ -76,29 +76,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def overrides_from(args: argparse.Namespace) -> list[str]:
     """Config overrides implied by the launcher flags (then ``--set`` ones)."""
-    out: list[str] = []
-    if args.robots is not None:
-        out.append(f"run.robots={args.robots}")
-    if args.weather:
-        out.append(f'run.weather="{args.weather}"')
-    if args.seed is not None:
-        out.append(f"run.seed={args.seed}")
-    if args.duration is not None:
-        out.append(f"run.duration_s={args.duration}")
-    if args.out:
-        out.append(f'run.out="{args.out}"')
-    if args.run_id:
-        out.append(f'run.run_id="{args.run_id}"')
-    if args.clock:
-        out.append(f'clock.mode="{args.clock}"')
-    if args.localisation:
-        out.append(f'run.localisation="{args.localisation}"')
+    flags = {"robots": "run.robots", "weather": "run.weather", "seed": "run.seed",
+             "duration": "run.duration_s", "out": "run.out", "run_id": "run.run_id",
+             "clock": "clock.mode", "localisation": "run.localisation"}
+    out = [override(key, getattr(args, flag)) for flag, key in flags.items()
+           if getattr(args, flag) not in (None, "")]
     if args.coordination:
-        out.append(f"run.coordination={'true' if args.coordination == 'on' else 'false'}")
+        out.append(override("run.coordination", args.coordination == "on"))
     if args.zenoh_config:
-        out.append(f'transport.zenoh_config="{Path(args.zenoh_config).resolve()}"')
+        out.append(override("transport.zenoh_config", str(Path(args.zenoh_config).resolve())))
     if args.secure:
-        out.append(f'transport.zenoh_config="{Path(args.secure).resolve() / "{role}.json5"}"')
+        out.append(override("transport.zenoh_config",
+                            str(Path(args.secure).resolve() / "{role}.json5")))
         out.append("run.agents_per_process=1")  # credentials and ACL are per robot
     return [*out, *args.set]
 
@@ -107,18 +96,12 @@ def resolve(cfg: Config, radio_loss: float | None = None) -> Config:
     """Fill run id and run folder, and apply a radio-loss override to the chosen weather."""
     from rant.config import with_overrides
 
-    extra = []
-    if not cfg.run.run_id:
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        extra.append(f'run.run_id="{stamp}-s{cfg.run.seed}-p{os.getpid()}"')
-    run_id = cfg.run.run_id or extra[0].split('"')[1]
-    if not cfg.run.out:
-        extra.append(f'run.out="{Path("runs") / run_id}"')
+    run_id = cfg.run.run_id or f"{time.strftime('%Y%m%d-%H%M%S')}-s{cfg.run.seed}-p{os.getpid()}"
+    out = Path(cfg.run.out or Path("runs") / run_id).resolve()
+    extra = [override("run.run_id", run_id), override("run.out", str(out))]
     if radio_loss is not None:
-        extra.append(f"weather.{cfg.run.weather}.radio_loss={radio_loss}")
-    cfg = with_overrides(cfg, extra) if extra else cfg
-    out = Path(cfg.run.out).resolve()
-    return with_overrides(cfg, [f'run.out="{out}"'])
+        extra.append(override(f"weather.{cfg.run.weather}.radio_loss", radio_loss))
+    return with_overrides(cfg, extra)
 
 
 @dataclass
