@@ -217,6 +217,10 @@ def test_world_listener_refuses_an_agent_truth_and_other_robots_keys(plain_dir: 
         # every sample that reached the agent was its own sensors (delivered to both its
         # matching subscriptions), nothing of truth or of robot 0
         assert seen["truth"] == seen["truth/**"] == seen["robot 0 sensors"] == 0
+        # A sample reaches the two matching subscriptions as two inbox items: let the
+        # twin of the last one arrive before comparing (no more puts from here on).
+        count(agent, seen, {"any sensors": seen["own sensors"],
+                            "own sensors": seen["any sensors"]}, 5.0)
         assert seen["any sensors"] == seen["own sensors"]
         # forged puts first, then one allowed put: one link delivers in order, so when the
         # allowed one has arrived every forged one would have too
