@@ -139,7 +139,6 @@ class SensorSection:
     ir_response_exponent: float
     ir_layout: tuple[tuple[float, float, float], ...]
     ir_corner: tuple[int, ...]
-    ir_dense_max_robots: int
 
 
 @dataclass(frozen=True)

@@ -91,11 +91,10 @@ def _wander(sim: WorldSim, ticks: int, seed: int) -> None:
         sim.step()
 
 
-@pytest.mark.parametrize("robots,dense_max", [(5, 12), (12, 12), (12, 0)])
-def test_vectorised_cast_equals_pymunk_reference(robots: int, dense_max: int) -> None:
+@pytest.mark.parametrize("robots", [5, 12, 30])
+def test_compiled_cast_equals_pymunk_reference(robots: int) -> None:
     """Every ray of every robot, at many states, agrees with segment_query_first."""
-    cfg = with_overrides(CFG, [f"run.robots={robots}",
-                               f"world.sensors.ir_dense_max_robots={dense_max}"])
+    cfg = with_overrides(CFG, [f"run.robots={robots}"])
     sim = WorldSim(cfg, seed=11)
     hits = 0
     for k in range(12):

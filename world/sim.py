@@ -78,8 +78,7 @@ class WorldSim:
         self.layout = IRLayout.from_config(w.sensors)
         circles = np.array([(o.x, o.y, o.radius) for o in self._obstacles]).reshape(-1, 3)
         self.caster = RayCaster(self.layout, w.arena.half_size_m, circles,
-                                0.5 * w.robot.length_m, 0.5 * w.robot.width_m,
-                                w.sensors.ir_dense_max_robots)
+                                0.5 * w.robot.length_m, 0.5 * w.robot.width_m)
         self.gps_every = max(1, round(w.sensors.gps_period_s / cfg.clock.period_s))
         self._rng_ir = rng("ir")
         self._rng_gps = rng("gps")

@@ -1,0 +1,134 @@
+"""Compiled IR ray cast (numba): every robot's rays against walls, circles and robot boxes.
+
+At the swarm sizes of the paper (5-50 robots) the numpy cast's cost was set by the number
+of numpy calls (1-4 us each on this machine), not by arithmetic, so the loop is compiled.
+Every float operation is the one the numpy cast did, in the same order, so results are bit
+for bit those of the numpy cast it replaced (``tests/test_world_regression.py`` holds
+digests recorded before). Numpy's SIMD complex multiply on FMA hardware (x86-64-v3, as
+here) rounds ``a * b`` as ``(fma(ar, br, -(ai*bi)), fma(ar, bi, ai*br))``; the kernel
+spells that out with LLVM's exact ``llvm.fma`` (correct on any CPU), and uses no other
+fused or reordered arithmetic (numba's default: no fastmath).
+
+Geometry as :mod:`world.geometry`: walls are the inside faces of ``[-half, half]^2``; a ray
+starting inside a circle or box reads 0; a grazing ray misses a circle. A shape is tested
+only by robots whose centre is within reach of it, which cannot change a result: farther
+shapes are out of every ray's range.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def fma(typingctx: object, a: types.Type, b: types.Type,
+        c: types.Type) -> tuple[types.Type, object]:
+    """``a * b + c`` rounded once (LLVM's ``llvm.fma``), as numpy's SIMD complex multiply."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context: object, builder: ir.IRBuilder, signature: object,
+                args: tuple[ir.Value, ...]) -> ir.Value:
+        f64 = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [f64],
+                                              ir.FunctionType(f64, [f64, f64, f64]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(inline="always")
+def cmul_re(ar: float, ai: float, br: float, bi: float) -> float:
+    """Real part of ``a * b`` exactly as numpy computes it: ``fma(ar, br, -(ai * bi))``."""
+    return fma(ar, br, -(ai * bi))
+
+
+@njit(inline="always")
+def cmul_im(ar: float, ai: float, br: float, bi: float) -> float:
+    """Imaginary part of ``a * b`` as numpy: ``fma(ar, bi, ai * br)``."""
+    return fma(ar, bi, ai * br)
+
+
+_F = types.float64
+_V = types.float64[:]
+_SIGNATURE = types.void(_V, _V, _V, _V, _V, _V, _V, _V, _V, _F, _V, _V, _V, _V, _F, _F, _F,
+                        types.float64[:, ::1])
+
+
+# One explicit signature: compiled once and cached next to this file (later processes load
+# it in about 0.1 s); numpy's error model gives inf for x / 0, as the numpy cast did.
+@njit(_SIGNATURE, cache=True, error_model="numpy", nogil=True)
+def cast_rays(x: np.ndarray, y: np.ndarray, er: np.ndarray, ei: np.ndarray,
+              mount_r: np.ndarray, mount_i: np.ndarray, head_r: np.ndarray,
+              head_i: np.ndarray, range_m: np.ndarray, half: float, cx: np.ndarray,
+              cy: np.ndarray, cr2: np.ndarray, circle_reach2: np.ndarray,
+              robot_reach2: float, hl: float, hw: float, out: np.ndarray) -> None:
+    """Fill ``out`` (n, k) with the distance (m) each ray sees, inf where nothing is in range.
+
+    Robots at (x, y) with pymunk heading ``e = er + i ei`` (unit complex); ray k of a robot
+    starts at ``z + e * mount[k]`` in direction ``e * head[k]`` with range ``range_m[k]``.
+    Circles (cx, cy, squared radius cr2); robots are boxes of half sizes (hl, hw).
+    """
+    n = x.shape[0]
+    rays = mount_r.shape[0]
+    nc = cx.shape[0]
+    near_c = np.empty(nc, dtype=np.bool_)
+    near_r = np.empty(n, dtype=np.bool_)
+    inf = np.inf
+    for i in range(n):
+        xi = x[i]
+        yi = y[i]
+        for c in range(nc):
+            fx = xi - cx[c]
+            fy = yi - cy[c]
+            near_c[c] = fx * fx + fy * fy < circle_reach2[c]
+        for j in range(n):
+            fx = xi - x[j]
+            fy = yi - y[j]
+            near_r[j] = j != i and fx * fx + fy * fy < robot_reach2
+        a = er[i]
+        b = ei[i]
+        for k in range(rays):
+            ox = xi + cmul_re(a, b, mount_r[k], mount_i[k])
+            oy = yi + cmul_im(a, b, mount_r[k], mount_i[k])
+            dx = cmul_re(a, b, head_r[k], head_i[k])
+            dy = cmul_im(a, b, head_r[k], head_i[k])
+            t = np.maximum(np.minimum((np.copysign(half, dx) - ox) / dx,
+                                      (np.copysign(half, dy) - oy) / dy), 0.0)
+            for c in range(nc):
+                if not near_c[c]:
+                    continue
+                fx = ox - cx[c]
+                fy = oy - cy[c]
+                bb = fx * dx + fy * dy
+                cc = fx * fx + fy * fy - cr2[c]
+                disc = bb * bb - cc
+                root = np.sqrt(np.maximum(disc, 0.0))
+                tc = 0.0 if cc <= 0.0 else -bb - root
+                if disc > 0.0 and tc >= 0.0:
+                    t = np.minimum(t, tc)
+            for j in range(n):
+                if not near_r[j]:
+                    continue
+                # Ray in box j's frame: (o - z_j) * conj(e_j) and u * conj(e_j).
+                fx = ox - x[j]
+                fy = oy - y[j]
+                cj = er[j]
+                sj = -ei[j]
+                lx = cmul_re(fx, fy, cj, sj)
+                ly = cmul_im(fx, fy, cj, sj)
+                ux = cmul_re(dx, dy, cj, sj)
+                uy = cmul_im(dx, dy, cj, sj)
+                ix = 1.0 / ux
+                iy = 1.0 / uy
+                ax = (-hl - lx) * ix
+                bx = (hl - lx) * ix
+                ay = (-hw - ly) * iy
+                by = (hw - ly) * iy
+                t_in = np.maximum(np.maximum(np.minimum(ax, bx), np.minimum(ay, by)), 0.0)
+                t_out = np.minimum(np.maximum(ax, bx), np.maximum(ay, by))
+                if t_out >= t_in:
+                    t = np.minimum(t, t_in)
+            out[i, k] = t if t < range_m[k] else inf
