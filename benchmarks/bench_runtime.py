@@ -2,8 +2,8 @@
 
 For each team size N it runs a full mission (world, supervisor, agents as OS processes,
 sensors and filter as the paper's, clear weather) and prints the real-time factor (sim
-seconds per wall second of the tick loop), wall ms per tick, CPU ms per tick and peak RSS
-per process kind, and the split of a tick's wall time: the world's own phases (sense,
+seconds per wall second of the tick loop), wall ms per tick, CPU ms per tick (counted from
+each process's first tick, so start-up is left out) and peak RSS per process kind, and the split of a tick's wall time: the world's own phases (sense,
 step, publish), the agents' mind (mean per agent, and for the slowest host), the
 supervisor's referee, and the rest of the barrier wait (transport and scheduling).
 
@@ -61,11 +61,11 @@ def run(robots: int, seconds: float, per_process: int, seed: int) -> dict[str, A
 
     def cpu(kind: str) -> float:
         rows = kinds[kind]
-        return sum(r["resources"]["cpu_s"] for r in rows) / len(rows) * per_tick
+        return sum(r["resources"]["loop_cpu_s"] for r in rows) / len(rows) * per_tick
 
     # Robots sharing a process each report that whole process's resources: count each
     # host once.
-    hosts_cpu = {tuple(a.get("hosted_with") or [a["robot"]]): a["resources"]["cpu_s"]
+    hosts_cpu = {tuple(a.get("hosted_with") or [a["robot"]]): a["resources"]["loop_cpu_s"]
                  for a in agents}
     host_cpu_ms = sum(hosts_cpu.values()) / len(hosts_cpu) * per_tick
 

@@ -33,7 +33,7 @@ from rant.messages import (
     WheelCmd,
     encode,
 )
-from rant.radio import Counters, Radio, put, write_stats
+from rant.radio import Counters, Radio, mark_loop_start, put, write_stats
 from rant.rng import stream
 from rant.transport import Deadline, Inbound, Node, make_config
 from supervisor.checkpoint import (
@@ -320,6 +320,7 @@ class SupervisorProcess:
         """Join, then handle ticks until STOP."""
         if not self._hello_until_first_tick():
             return
+        mark_loop_start()
         while self.step_tick():
             pass
 

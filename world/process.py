@@ -32,7 +32,7 @@ from rant.messages import (
     Truth,
     WheelCmd,
 )
-from rant.radio import Counters, put, write_stats
+from rant.radio import Counters, mark_loop_start, put, write_stats
 from rant.transport import Deadline, Inbound, Node, make_config
 from world.journal import JOURNAL, TruthJournal, write_npz
 
@@ -326,6 +326,7 @@ class WorldProcess:
         """Join, then tick until a stop condition; returns the stop reason."""
         self.join()
         t0 = self.loop_started = time.monotonic()
+        mark_loop_start()
         next_progress = 0.0
         realtime = self.cfg.clock.mode == "realtime"
         pace = self.cfg.clock.period_s / self.cfg.clock.realtime_factor
