@@ -19,10 +19,21 @@ from collections import defaultdict
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
+from rant import bundle
 from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import run_dir, run_id
-from rant.messages import Codec, EnvState, Hello, RadioDown, Ready, Sensors, Stop, WheelCmd
+from rant.messages import (
+    Codec,
+    EnvState,
+    Hello,
+    RadioDown,
+    Ready,
+    Sensors,
+    Stop,
+    WheelCmd,
+    encode,
+)
 from rant.radio import Counters, Radio, mark_loop_start, put, write_stats
 from rant.rng import stream
 from rant.transport import Deadline, Inbound, Node, make_config
@@ -45,7 +56,9 @@ class WorldGoneError(RuntimeError):
 class AgentCore:
     """One robot's side of the clock: buffers its inputs, steps its mind when t is complete."""
 
-    def __init__(self, cfg: Config, robot: int, node: Node, mind: Mind, codec: Codec) -> None:
+    def __init__(self, cfg: Config, robot: int, node: Node, mind: Mind, codec: Codec,
+                 outbox: list[bytes] | None = None) -> None:
+        """``outbox``: where a host that bundles its robots' commands collects them."""
         if not 0 <= robot < cfg.run.robots:
             raise ValueError(f"robot id {robot} outside 0..{cfg.run.robots - 1}")
         self.cfg = cfg
@@ -68,7 +81,8 @@ class AgentCore:
         self.overdue: Deadline | None = None  # set while waiting for counted radio messages
         self.key_cmd = k.cmd(robot)
         self.key_up = k.radio_up(robot)
-        self.pub_cmd = node.publisher(self.key_cmd, express=True)
+        self.outbox = outbox
+        self.pub_cmd = node.publisher(self.key_cmd, express=True) if outbox is None else None
         self.pub_up = node.publisher(self.key_up)
         self.pub_ready = node.publisher(k.ready("agent", robot))
 
@@ -81,8 +95,11 @@ class AgentCore:
     def accept_sensors(self, payload: bytes) -> None:
         """Buffer a SENSORS packet (the world never sends a tick twice: count if it did)."""
         msg = self._decode(Sensors, payload)
-        if not isinstance(msg, Sensors):
-            return
+        if isinstance(msg, Sensors):
+            self.accept_sensors_msg(msg)
+
+    def accept_sensors_msg(self, msg: Sensors) -> None:
+        """Buffer a decoded SENSORS packet of this robot."""
         if (self.ticks is not None and msg.tick < self.ticks) or msg.tick in self.pending:
             self.duplicate_ticks += 1
         else:
@@ -136,9 +153,14 @@ class AgentCore:
         n_up = 0
         for msg in out.radio_out:
             n_up += self.radio.send(self.pub_up, self.key_up, msg)
-        put(self.pub_cmd, self.key_cmd,
-            WheelCmd(tick=t, robot=self.robot, left=float(out.left), right=float(out.right),
-                     n_up=n_up), self.counters)
+        cmd = WheelCmd(tick=t, robot=self.robot, left=float(out.left),
+                       right=float(out.right), n_up=n_up)
+        if self.outbox is None:
+            put(self.pub_cmd, self.key_cmd, cmd, self.counters)
+        else:
+            payload = encode(cmd)
+            self.counters.record(self.key_cmd, payload)  # as if on its own key: same digest
+            self.outbox.append(payload)
         self.ticks = t + 1
         self.handled += 1
 
@@ -160,7 +182,14 @@ class AgentHost:
         self.node = node
         self.keys = k = Keys(run_id(cfg))
         self.codec = Codec(cfg.run.robots)
-        self.cores = {r: AgentCore(cfg, r, node, minds[r], self.codec) for r in robots}
+        # Several robots in one process: one SENSORS and one WHEEL_CMD sample per tick for
+        # all of them, on keys named by the lowest robot id (rant.bundle).
+        self.host = min(robots) if len(robots) > 1 else -1
+        self.outbox: list[bytes] | None = [] if self.host >= 0 else None
+        self.pub_host_cmd = (node.publisher(k.host_cmd(self.host), express=True)
+                             if self.host >= 0 else None)
+        self.cores = {r: AgentCore(cfg, r, node, minds[r], self.codec, self.outbox)
+                      for r in robots}
         self.env: EnvState | None = None
         self.heard_world = False
         self.heard_supervisor = False
@@ -171,8 +200,11 @@ class AgentHost:
         self.next_ready = 0.0
         # Declaration order matters: data keys first, hellos last, so hearing a hello
         # implies the data subscriptions were announced before it on the same link.
+        if self.host >= 0:
+            node.subscribe(k.host_sensors(self.host), "hsensors")
         for r in robots:
-            node.subscribe(k.sensors(r), f"sensors/{r}")
+            if self.host < 0:
+                node.subscribe(k.sensors(r), f"sensors/{r}")
             node.subscribe(k.radio_down(r), f"down/{r}")
         node.subscribe(k.stop(), "stop")
         node.subscribe(k.env(), "env")
@@ -186,6 +218,18 @@ class AgentHost:
         if topic == "sensors":
             self.cores[int(robot)].accept_sensors(item.payload)
             self.need_ready = False  # admitted: answering every hello would only load the world
+        elif topic == "hsensors":
+            payloads = bundle.unpack(item.payload)
+            if payloads is None:
+                self.codec.invalid += 1
+            for payload in payloads or ():
+                msg = self.codec.decode(Sensors, payload)
+                core = self.cores.get(msg.robot) if isinstance(msg, Sensors) else None
+                if core is None:
+                    self.codec.invalid += msg is not None  # a robot this host does not carry
+                    continue
+                core.accept_sensors_msg(msg)
+            self.need_ready = False
         elif topic == "down":
             self.cores[int(robot)].accept_down(item.payload)
         elif topic == "hello":
@@ -202,7 +246,8 @@ class AgentHost:
                     # while a hundred agents join.
                     self.next_ready = now + READY_REPEAT_S
                     for core in self.cores.values():
-                        put(core.pub_ready, "", Ready(role="agent", id=core.robot))
+                        put(core.pub_ready, "", Ready(role="agent", id=core.robot,
+                                                      host=self.host))
         elif topic == "env":
             msg = self.codec.decode(EnvState, item.payload)
             if isinstance(msg, EnvState):
@@ -240,6 +285,9 @@ class AgentHost:
             for core in cores:
                 while core.ready():
                     core.step(self.env)
+            if self.outbox:
+                self.pub_host_cmd.put(bundle.pack(self.outbox))  # type: ignore[union-attr]
+                self.outbox.clear()
 
     def stats(self) -> dict[int, dict[str, object]]:
         """Per-robot facts of the run (codec-level invalid input is shared: counted once)."""

@@ -3,9 +3,10 @@
 For each team size N it runs a full mission (world, supervisor, agents as OS processes,
 sensors and filter as the paper's, clear weather) and prints the real-time factor (sim
 seconds per wall second of the tick loop), wall ms per tick, CPU ms per tick (counted from
-each process's first tick, so start-up is left out) and peak RSS per process kind, and the split of a tick's wall time: the world's own phases (sense,
-step, publish), the agents' mind (mean per agent, and for the slowest host), the
-supervisor's referee, and the rest of the barrier wait (transport and scheduling).
+each process's first tick, so start-up is left out) and peak RSS per process kind, and
+the split of a tick's wall time: the world's own phases (sense, step, publish), the
+agents' mind (mean per agent, and for the slowest host), the supervisor's referee, and the
+rest of the barrier wait (transport and scheduling).
 
 Usage: python benchmarks/bench_runtime.py [--robots 1,5,20,50,100] [--per-process 1]
        [--seconds 1:60,5:60,20:30,50:20,100:10] [--json FILE]

@@ -3,6 +3,8 @@
 One function per key so no process spells a key by hand. The tree:
 
 - ``robot/<k>/sensors``, ``robot/<k>/cmd`` — body link (world <-> its agent, lossless)
+- ``host/<h>/sensors``, ``host/<h>/cmd`` — the same, bundled for the robots hosted by one
+  process whose lowest robot id is ``h`` (``rant.bundle``)
 - ``radio/up/<k>``, ``radio/down/<k>`` — radio (agent <-> supervisor, lossy)
 - ``clock/hello/<role>``, ``clock/ready/<role>/<k>``, ``clock/tick``,
   ``clock/done/supervisor``, ``clock/stop`` — lockstep clock (an agent's ``cmd`` is its done)
@@ -29,6 +31,14 @@ class Keys:
     def cmd(self, robot: int | str) -> str:
         """Agent ``robot`` -> world: wheel command."""
         return f"{self.root}/robot/{robot}/cmd"
+
+    def host_sensors(self, host: int | str) -> str:
+        """World -> agent host ``host``: the SENSORS of all its robots in one bundle."""
+        return f"{self.root}/host/{host}/sensors"
+
+    def host_cmd(self, host: int | str) -> str:
+        """Agent host ``host`` -> world and supervisor: its robots' WHEEL_CMDs in one bundle."""
+        return f"{self.root}/host/{host}/cmd"
 
     def radio_up(self, robot: int | str) -> str:
         """Agent ``robot`` -> supervisor radio."""

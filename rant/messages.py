@@ -85,6 +85,9 @@ class Ready(_Msg, tag="READY"):
 
     role: Literal["agent", "supervisor"]
     id: RobotId
+    # The lowest robot id of the agent's process when it hosts several robots (their body
+    # link is bundled on host/<host>/...), -1 for a process of its own.
+    host: Annotated[int, Meta(ge=-1, le=100_000)] = -1
 
 
 class TickStart(_Msg, tag="TICK"):
@@ -272,7 +275,8 @@ class Codec:
                 return False
             if sender is not None and robot != sender:
                 return False
-        if isinstance(msg, Ready) and msg.role == "agent" and msg.id >= self.robots:
+        if isinstance(msg, Ready) and msg.role == "agent" and (
+                msg.id >= self.robots or msg.host > msg.id):
             return False
         if isinstance(msg, SupervisorDone) and len(msg.n_down) != self.robots:
             return False

@@ -18,6 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rant import bundle
 from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import run_dir, run_id
@@ -120,6 +121,7 @@ class SupervisorProcess:
         self.pub_env = node.publisher(k.env())
         node.subscribe(k.tick(), "tick")
         node.subscribe(k.cmd("*"), "done")  # an agent's wheel command ends its tick
+        node.subscribe(k.host_cmd("*"), "hostdone")  # the same, bundled by an agent host
         node.subscribe(k.radio_up("*"), "up")
         node.subscribe(k.stop(), "stop")
         node.watch_alive(f"{k.root}/alive/**")
@@ -154,6 +156,14 @@ class SupervisorProcess:
             self._accept(KIND_UP, item.payload, self.keys.robot_of(item.key))
         elif topic == "done":
             self._accept(KIND_CMD, item.payload, self.keys.robot_of(item.key))
+        elif topic == "hostdone":
+            # Each item is validated as a WHEEL_CMD; which robots a host carries is the
+            # world's to check (hosting is off with --secure, where keys are per robot).
+            payloads = bundle.unpack(item.payload)
+            if payloads is None:
+                self.codec.invalid += 1
+            for payload in payloads or ():
+                self._accept(KIND_CMD, payload, None)
         elif topic == "tick":
             self._accept(KIND_TICK, item.payload, None)
         elif topic == "hello":

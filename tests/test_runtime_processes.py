@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -158,6 +159,10 @@ def test_agents_sharing_a_process_give_the_same_results(tmp_path: Path) -> None:
                          quiet=True)
     assert solo["messages"]["per_process"] == shared["messages"]["per_process"]
     assert solo["messages"]["dropped"] > 0
+    # The shared host's body link really went bundled, and the solo one did not.
+    bundled = [json.loads((tmp_path / d / "proc" / "world.json").read_text())["bundled_hosts"]
+               for d in ("solo", "shared")]
+    assert bundled == [{}, {"0": [0, 1, 2, 3]}]
     for res in (solo, shared):
         res.pop("wall_time_s")
     assert solo == shared

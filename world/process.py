@@ -17,6 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rant import bundle
 from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import run_dir, run_id
@@ -31,6 +32,7 @@ from rant.messages import (
     TickStart,
     Truth,
     WheelCmd,
+    encode,
 )
 from rant.radio import Counters, mark_loop_start, put, write_stats
 from rant.transport import Deadline, Inbound, Node, make_config
@@ -108,6 +110,9 @@ class WorldProcess:
         k = self.keys
         self.pub_tick = node.publisher(k.tick(), express=True)
         self.pub_sensors = [node.publisher(k.sensors(r), express=True) for r in range(self.n)]
+        # Robots hosted several to a process get their body link bundled (rant.bundle).
+        self.host_of: dict[int, int] = {}
+        self.pub_host_sensors: dict[int, Any] = {}
         self.pub_truth = node.publisher(k.truth())
         self.pub_hello = node.publisher(k.hello("world"))
         self.pub_stop = node.publisher(k.stop(), express=True)
@@ -127,6 +132,7 @@ class WorldProcess:
         self.loop_started: float | None = None
         self.truth = np.full((3, self.n, self.total_ticks), np.nan)
         node.subscribe(k.cmd("*"), "cmd")
+        node.subscribe(k.host_cmd("*"), "hcmd")
         node.subscribe(k.supervisor_done(), "sdone")
         node.subscribe(f"{k.root}/clock/ready/**", "ready")
         node.watch_alive(f"{k.root}/alive/**")
@@ -171,12 +177,15 @@ class WorldProcess:
         """Route one inbound sample; ``waiting`` collects this tick's barrier messages."""
         if item.topic == "cmd":
             msg = self.codec.decode(WheelCmd, item.payload, self.keys.robot_of(item.key))
-            if (isinstance(msg, WheelCmd) and waiting is not None and msg.tick == self.tick
-                    and msg.robot in self.live):
-                waiting["cmd"][msg.robot] = msg
-                waiting["raw"][msg.robot] = item.payload
-                if self.resync_tick == self.tick:  # a new supervisor may have missed it
-                    self.pub_cmd_copy[msg.robot].put(item.payload)
+            self._on_cmd(msg, item.payload, waiting)
+        elif item.topic == "hcmd":
+            host = self.keys.robot_of(item.key)
+            for payload in self._unbundle(item.payload):
+                msg = self.codec.decode(WheelCmd, payload)
+                if isinstance(msg, WheelCmd) and self.host_of.get(msg.robot, -1) != host:
+                    self.codec.invalid += 1  # not a robot of that host: refused as forged
+                    continue
+                self._on_cmd(msg, payload, waiting)
         elif item.topic == "sdone":
             msg = self.codec.decode(SupervisorDone, item.payload)
             if isinstance(msg, SupervisorDone) and waiting is not None and msg.tick == self.tick:
@@ -190,8 +199,29 @@ class WorldProcess:
                         self._resync(waiting)
                 elif msg.id not in self.live:
                     self.pending_join.add(msg.id)
+                    if msg.host >= 0:
+                        self.host_of[msg.id] = msg.host
+                    else:
+                        self.host_of.pop(msg.id, None)
         elif item.topic == "alive":
             self._liveliness(item)
+
+    def _unbundle(self, data: bytes) -> list[bytes]:
+        """A host's bundle as its payloads; an ill-formed one counts as invalid input."""
+        payloads = bundle.unpack(data)
+        if payloads is None:
+            self.codec.invalid += 1
+            return []
+        return payloads
+
+    def _on_cmd(self, msg: object, payload: bytes, waiting: dict[str, Any] | None) -> None:
+        """Keep a valid WHEEL_CMD of this tick from a live robot (``payload``: its bytes)."""
+        if (isinstance(msg, WheelCmd) and waiting is not None and msg.tick == self.tick
+                and msg.robot in self.live):
+            waiting["cmd"][msg.robot] = msg
+            waiting["raw"][msg.robot] = payload
+            if self.resync_tick == self.tick:  # a new supervisor may have missed it
+                self.pub_cmd_copy[msg.robot].put(payload)
 
     def _liveliness(self, item: Inbound) -> None:
         parts = item.key.split("/")
@@ -252,16 +282,7 @@ class WorldProcess:
             put(self.pub_truth, "", Truth(tick=t, robots=live, x=[p[0] for p in poses],
                                           y=[p[1] for p in poses],
                                           theta=[p[2] for p in poses]))
-        oracle = self.cfg.run.localisation == "truth"
-        for r in live:
-            rd = readings[r]
-            gps = None if rd.gps is None else [float(rd.gps[0]), float(rd.gps[1])]
-            pose = self.sim.true_pose(r) if oracle else None
-            msg = Sensors(tick=t, robot=r, enc_l=float(rd.enc_l), enc_r=float(rd.enc_r),
-                          compass=float(rd.compass), ir=rd.ir.tolist(),
-                          n_down=self.n_down[r], gps=gps,
-                          truth=None if pose is None else [float(v) for v in pose])
-            put(self.pub_sensors[r], self.keys.sensors(r), msg, self.counters)
+        self._publish_sensors(t, live, readings)
         c2 = time.perf_counter()
         waiting: dict[str, Any] = {"cmd": {}, "raw": {}, "sdone": None}
         self._wait(waiting, lambda: all(r in waiting["cmd"] for r in self.live), t)
@@ -289,6 +310,33 @@ class WorldProcess:
             self.stop_reason = "time_limit"
         if self.pending_join:
             self._admit()
+
+    def _publish_sensors(self, t: int, live: list[int], readings: list[Any]) -> None:
+        """SENSORS(t) of every live robot: on its own key, or bundled for its host."""
+        oracle = self.cfg.run.localisation == "truth"
+        bundles: dict[int, list[bytes]] = {}
+        for r in live:
+            rd = readings[r]
+            gps = None if rd.gps is None else [float(rd.gps[0]), float(rd.gps[1])]
+            pose = self.sim.true_pose(r) if oracle else None
+            msg = Sensors(tick=t, robot=r, enc_l=float(rd.enc_l), enc_r=float(rd.enc_r),
+                          compass=float(rd.compass), ir=rd.ir.tolist(),
+                          n_down=self.n_down[r], gps=gps,
+                          truth=None if pose is None else [float(v) for v in pose])
+            host = self.host_of.get(r, -1)
+            if host < 0:
+                put(self.pub_sensors[r], self.keys.sensors(r), msg, self.counters)
+            else:
+                # Digest as if sent on the robot's own key: results do not see the bundling.
+                payload = encode(msg)
+                self.counters.record(self.keys.sensors(r), payload)
+                bundles.setdefault(host, []).append(payload)
+        for host, payloads in bundles.items():
+            pub = self.pub_host_sensors.get(host)
+            if pub is None:
+                pub = self.pub_host_sensors[host] = self.node.publisher(
+                    self.keys.host_sensors(host), express=True)
+            pub.put(bundle.pack(payloads))
 
     def _hello_now_and_then(self, now: float) -> None:
         """Hello during the run too, so a restarted process can join a run in progress."""
@@ -380,6 +428,9 @@ class WorldProcess:
             "obstacles": [list(o) for o in obstacles], **self.counters.as_dict(),
             "supervisor_events": self.supervisor_events,
             "inbox_max": self.node.max_backlog,
+            # Robots whose body link went bundled, by host: {lowest id: [robots]}.
+            "bundled_hosts": {str(h): sorted(r for r, g in self.host_of.items() if g == h)
+                              for h in sorted(set(self.host_of.values()))},
             "invalid": self.codec.invalid, "timing": self.timing.summary(),
             "loop_wall_s": (time.monotonic() - self.loop_started) if self.loop_started else 0.0,
         })
