@@ -22,7 +22,7 @@ from typing import Any, Protocol
 from rant import bundle
 from rant.config import Config
 from rant.keys import Keys
-from rant.lifecycle import run_dir, run_id
+from rant.lifecycle import begin_loop, run_dir, run_id
 from rant.messages import (
     Codec,
     EnvState,
@@ -34,7 +34,7 @@ from rant.messages import (
     WheelCmd,
     encode,
 )
-from rant.radio import Counters, Radio, mark_loop_start, put, write_stats
+from rant.radio import Counters, Radio, put, write_stats
 from rant.rng import stream
 from rant.transport import Deadline, Inbound, Node, make_config
 
@@ -146,7 +146,7 @@ class AgentCore:
         assert self.ticks is not None
         t = self.ticks
         sensors = self.pending.pop(t)
-        mark_loop_start()
+        begin_loop()
         c0 = time.perf_counter()
         out = self.mind.step(sensors, self.down.pop(t - 1, []), env)
         self.mind_s += time.perf_counter() - c0

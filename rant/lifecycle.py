@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import gc
 import signal
 import types
 from pathlib import Path
 
 from rant.config import Config
+from rant.radio import mark_loop_start
 
 DEFAULT_RUN_ID = "default"
 
@@ -31,3 +33,20 @@ def run_dir(cfg: Config) -> Path:
     path = Path(cfg.run.out) if cfg.run.out else Path("runs") / run_id(cfg)
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def begin_loop() -> None:
+    """The tick loop starts (later calls are no-ops): freeze the start-up heap, mark CPU.
+
+    Imports leave 30,000 (agents) to 120,000 (world, with numba) long-lived objects that
+    every full garbage collection would scan again; frozen, the collector skips them
+    (it cost the world 0.1 ms a tick). The CPU mark lets benchmarks leave start-up out.
+    """
+    if not _began:
+        _began.append(True)
+        gc.collect()
+        gc.freeze()
+        mark_loop_start()
+
+
+_began: list[bool] = []

@@ -21,7 +21,7 @@ import numpy as np
 from rant import bundle
 from rant.config import Config
 from rant.keys import Keys
-from rant.lifecycle import run_dir, run_id
+from rant.lifecycle import begin_loop, run_dir, run_id
 from rant.messages import (
     Codec,
     EnvState,
@@ -34,7 +34,7 @@ from rant.messages import (
     WheelCmd,
     encode,
 )
-from rant.radio import Counters, Radio, mark_loop_start, put, write_stats
+from rant.radio import Counters, Radio, put, write_stats
 from rant.rng import stream
 from rant.transport import Deadline, Inbound, Node, make_config
 from supervisor.checkpoint import (
@@ -330,7 +330,7 @@ class SupervisorProcess:
         """Join, then handle ticks until STOP."""
         if not self._hello_until_first_tick():
             return
-        mark_loop_start()
+        begin_loop()
         while self.step_tick():
             pass
 

@@ -20,7 +20,7 @@ import numpy as np
 from rant import bundle
 from rant.config import Config
 from rant.keys import Keys
-from rant.lifecycle import run_dir, run_id
+from rant.lifecycle import begin_loop, run_dir, run_id
 from rant.messages import (
     Codec,
     Hello,
@@ -34,7 +34,7 @@ from rant.messages import (
     WheelCmd,
     encode,
 )
-from rant.radio import Counters, mark_loop_start, put, write_stats
+from rant.radio import Counters, put, write_stats
 from rant.transport import Deadline, Inbound, Node, make_config
 from world.journal import JOURNAL, TruthJournal, write_npz
 
@@ -374,7 +374,7 @@ class WorldProcess:
         """Join, then tick until a stop condition; returns the stop reason."""
         self.join()
         t0 = self.loop_started = time.monotonic()
-        mark_loop_start()
+        begin_loop()
         next_progress = 0.0
         realtime = self.cfg.clock.mode == "realtime"
         pace = self.cfg.clock.period_s / self.cfg.clock.realtime_factor
