@@ -188,7 +188,7 @@ class WorldSim:
         return np.stack([x, y, wrap_angle(HALF_PI - phi)], axis=1)
 
     def ray_distances(self, reference: bool = False) -> np.ndarray:
-        """IR ray distances (m, inf = nothing in range), (n, 16): vectorised or pymunk reference."""
+        """IR ray distances (m, inf = nothing in range), (n, 16): compiled or pymunk's cast."""
         x, y, phi = self._x, self._y, self._phi
         if reference:
             return cast_reference(self.space, x, y, phi, self.layout, self.groups)

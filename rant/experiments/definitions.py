@@ -130,8 +130,8 @@ def grid(name: str, seeds: Sequence[int], overrides: Sequence[str] = (),
     """Every (condition, seed) run of experiment ``name``, condition-major, as RunSpecs.
 
     Override order: the sweep's hosting default, the experiment base, then the user's
-    ``overrides``, then the condition, then ``run.seed``. A user override of the factor itself is refused (it would make
-    every condition the same run).
+    ``overrides``, then the condition, then ``run.seed``. A user override of the factor
+    itself is refused (it would make every condition the same run).
     """
     exp = experiment(name, robots)
     if not seeds:
