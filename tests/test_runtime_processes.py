@@ -115,29 +115,40 @@ def _garbage(rng, valid: bytes) -> list[bytes]:
     ]
 
 
-def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path) -> None:
+@pytest.mark.parametrize("hosted", [False, True], ids=["solo", "hosted"])
+def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path, hosted: bool) -> None:
+    """Hostile payloads on every key (the hosted run adds its bundle keys and forged bundles)."""
     import numpy as np
 
-    from rant.messages import SampleRequest, encode
+    from rant import bundle
+    from rant.messages import SampleRequest, WheelCmd, encode
 
     robots = 3
-    obs = Observer("junk1", robots)
+    run_id = f"junk{int(hosted)}"
+    obs = Observer(run_id, robots)
     k = obs.keys
     keys = [k.tick(), k.supervisor_done(), k.stop(), k.env(), k.progress(), k.hello("world"),
             k.hello("supervisor"), k.ready("supervisor"), k.truth(), f"{k.root}/unknown/key"]
     for r in range(robots):
         keys += [k.sensors(r), k.cmd(r), k.radio_up(r), k.radio_down(r),
                  k.ready("agent", r)]
+    if hosted:
+        keys += [k.host_sensors(0), k.host_cmd(0), k.host_cmd(1)]
     valid = encode(SampleRequest(robot=0, tick=1, seq=0, x=0.0, y=0.0))
+    # Well-formed bundles with bad items: junk, a command from a robot of no such host.
+    forged = [bundle.pack([b"junk", valid]),
+              bundle.pack([encode(WheelCmd(tick=10**6, robot=2, left=0.0, right=0.0,
+                                           n_up=0))])]
     rng = np.random.default_rng(3)
+    extra = ("--set", "run.agents_per_process=3") if hosted else ()
     try:
         proc = launch(tmp_path, "--robots", str(robots), "--duration", "16", "--run-id",
-                      "junk1", connect=obs.endpoint)
+                      run_id, *extra, connect=obs.endpoint)
         obs.wait_tick(20, timeout=60)
         pubs = [obs.node.publisher(key) for key in keys]
         for _ in range(5):
             for pub in pubs:
-                for payload in _garbage(rng, valid):
+                for payload in [*_garbage(rng, valid), *(forged if hosted else ())]:
                     pub.put(payload)
         obs.wait_tick(300, timeout=60)
         code = finish(proc, timeout=120)
@@ -148,8 +159,13 @@ def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path) -> Non
     assert res["stop_reason"] in ("time_limit", "all_hotspots")
     assert res["robots_lost"] == []
     per = res["messages"]["per_process"]
-    for name in ["world", "supervisor", *(f"agent-{r}" for r in range(robots))]:
+    # A host counts its shared decoder's refusals once, on its first robot.
+    agents = ["agent-0"] if hosted else [f"agent-{r}" for r in range(robots)]
+    for name in ["world", "supervisor", *agents]:
         assert per[name]["invalid"] > 0, f"{name} saw no invalid input"
+    if hosted:
+        world = json.loads((tmp_path / "proc" / "world.json").read_text())
+        assert world["bundled_hosts"] == {"0": [0, 1, 2]}
 
 
 def test_agents_sharing_a_process_give_the_same_results(tmp_path: Path) -> None:
