@@ -2,13 +2,17 @@
 
 World and supervisor run in the root namespace (``launch.py --no-agents --listen
 tcp/0.0.0.0:PORT``); each agent runs in a namespace of its own (``ip netns exec``) and
-reaches them only through its veth link, the way a robot on another machine would. With a
-kernel that has ``sch_netem``, loss and delay are put on those links. Needs root and
-iproute2 (CI has both); otherwise skipped. Everything made here is removed afterwards.
+reaches them only through its veth link, the way a robot on another machine would. Loss
+and delay go on those links with ``tc netem`` where the kernel has it; where it has no
+qdiscs (this project's machines), the same impairment is made in user space: each link is
+a pair of TUN devices joined by ``tests/tun_link.py``, which drops and delays IP packets.
+Needs root and iproute2 (CI has both); otherwise skipped. Everything made here is removed
+afterwards.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import selectors
@@ -18,6 +22,7 @@ import socket
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -182,12 +187,68 @@ def test_agents_in_other_namespaces_join_over_veth(lab: list[Link], tmp_path: Pa
     check(res, 250)
 
 
+@contextmanager
+def tun_lab(loss: float, delay_ms: float) -> Iterator[tuple[list[Link], list[dict]]]:
+    """Like ``lab``, but each link is two TUN devices joined by a lossy, delayed copier.
+
+    Yields the links and, once the block has ended, each copier's packet counts.
+    """
+    tag = f"rt{os.getpid() % 100000}"
+    octet = 100 + (os.getpid() + 77) % 150
+    links = [Link(f"{tag}ns{i}", f"{tag}h{i}", f"{tag}p{i}", f"10.{octet}.{i}.1",
+                  f"10.{octet}.{i}.2") for i in range(ROBOTS)]
+    copiers: list[subprocess.Popen[bytes]] = []
+    counts: list[dict] = []
+    try:
+        for i, ln in enumerate(links):
+            sh("ip", "netns", "add", ln.ns)
+            sh("ip", "link", "set", "lo", "up", ns=ln.ns)
+            proc = subprocess.Popen(
+                [sys.executable, str(ROOT / "tests" / "tun_link.py"), "--ns", ln.ns,
+                 "--host-dev", ln.host, "--peer-dev", ln.peer, "--loss", str(loss),
+                 "--delay-ms", str(delay_ms), "--seed", str(i)],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            copiers.append(proc)
+            assert proc.stdout is not None and proc.stderr is not None
+            assert proc.stdout.readline().strip() == b"ready", proc.stderr.read()
+            sh("ip", "addr", "add", ln.host_ip, "peer", ln.ns_ip, "dev", ln.host)
+            sh("ip", "link", "set", ln.host, "up")
+            sh("ip", "addr", "add", ln.ns_ip, "peer", ln.host_ip, "dev", ln.peer, ns=ln.ns)
+            sh("ip", "link", "set", ln.peer, "up", ns=ln.ns)
+        yield links, counts
+    finally:
+        for proc in copiers:
+            proc.terminate()
+            out, _ = proc.communicate(timeout=10)
+            last = out.decode().strip().splitlines()[-1:] if out else []
+            if last and last[0].startswith("{"):
+                counts.append(json.loads(last[0]))
+        for ln in links:
+            sh("ip", "netns", "del", ln.ns, check=False)
+
+
 def test_agents_over_lossy_delayed_links(lab: list[Link], tmp_path: Path) -> None:
-    refused = netem(lab, loss_pct=2.0, delay_ms=3)
-    if refused is not None:
-        pytest.skip(f"this kernel has no netem qdisc (tc: {refused})")
-    res = run_remote_mission(lab, tmp_path, mission_args(200))
-    check(res, 200)
+    """1 % packet loss and 3 ms delay each way on every agent's link: the run completes,
+    and its results are those of the same run over clean links (the radio's drops are the
+    seeded model's, whatever the network does)."""
+    ticks = 200
+    clean = run_remote_mission(lab, tmp_path / "clean", mission_args(ticks))
+    check(clean, ticks)
+    refused = netem(lab, loss_pct=1.0, delay_ms=3)
+    counts: list[dict] = []
+    if refused is None:
+        lossy = run_remote_mission(lab, tmp_path / "lossy", mission_args(ticks))
+    else:  # no qdiscs in this kernel: the same impairment in user space
+        with tun_lab(loss=0.01, delay_ms=3.0) as (links, counts):
+            lossy = run_remote_mission(links, tmp_path / "lossy", mission_args(ticks))
+        assert len(counts) == ROBOTS
+        for c in counts:  # packets really crossed the copier, and some were lost
+            assert c["host_to_peer"]["forwarded"] > 200 and c["peer_to_host"]["forwarded"] > 200
+        assert sum(c[d]["dropped"] for c in counts for d in c) > 0
+    check(lossy, ticks)
+    for res in (clean, lossy):
+        res.pop("wall_time_s")
+    assert lossy == clean
 
 
 def test_agent_partitioned_for_10_s_rejoins_and_catches_up(lab: list[Link],
