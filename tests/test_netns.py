@@ -239,6 +239,8 @@ def test_agents_over_lossy_delayed_links(lab: list[Link], tmp_path: Path) -> Non
     if refused is None:
         lossy = run_remote_mission(lab, tmp_path / "lossy", mission_args(ticks))
     else:  # no qdiscs in this kernel: the same impairment in user space
+        if not os.path.exists("/dev/net/tun"):
+            pytest.skip(f"no netem qdisc (tc: {refused}) and no /dev/net/tun for tun_link.py")
         with tun_lab(loss=0.01, delay_ms=3.0) as (links, counts):
             lossy = run_remote_mission(links, tmp_path / "lossy", mission_args(ticks))
         assert len(counts) == ROBOTS
