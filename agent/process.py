@@ -23,18 +23,8 @@ from rant import bundle
 from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import begin_loop, run_dir, run_id
-from rant.messages import (
-    Codec,
-    EnvState,
-    Hello,
-    RadioDown,
-    Ready,
-    Sensors,
-    Stop,
-    WheelCmd,
-    encode,
-)
-from rant.radio import Counters, Radio, put, write_stats
+from rant.messages import Codec, EnvState, Hello, RadioDown, Ready, Sensors, Stop, WheelCmd
+from rant.radio import Counters, Radio, counted, put, write_stats
 from rant.rng import stream
 from rant.transport import Deadline, Inbound, Node, make_config
 
@@ -155,11 +145,10 @@ class AgentCore:
             n_up += self.radio.send(self.pub_up, self.key_up, msg)
         cmd = WheelCmd(tick=t, robot=self.robot, left=float(out.left),
                        right=float(out.right), n_up=n_up)
+        payload = counted(self.key_cmd, cmd, self.counters)  # as if on its own key, bundled or not
         if self.outbox is None:
-            put(self.pub_cmd, self.key_cmd, cmd, self.counters)
+            self.pub_cmd.put(payload)  # type: ignore[union-attr]
         else:
-            payload = encode(cmd)
-            self.counters.record(self.key_cmd, payload)  # as if on its own key: same digest
             self.outbox.append(payload)
         self.ticks = t + 1
         self.handled += 1

@@ -75,12 +75,21 @@ class Radio:
         return True
 
 
-def put(pub: zenoh.Publisher, key: str, msg: object, counters: Counters | None = None) -> None:
-    """Publish a lossless message (body link or clock), folding it into the digest."""
+def counted(key: str, msg: object, counters: Counters | None) -> bytes:
+    """``msg`` encoded and folded into the digest as sent on ``key``, ready to publish.
+
+    Callers that bundle payloads (``rant.bundle``) or replay a tick use it directly, so a
+    digest never depends on how or whether the payload went out.
+    """
     payload = encode(msg)  # type: ignore[arg-type]
     if counters is not None:
         counters.record(key, payload)
-    pub.put(payload)
+    return payload
+
+
+def put(pub: zenoh.Publisher, key: str, msg: object, counters: Counters | None = None) -> None:
+    """Publish a lossless message (body link or clock), folding it into the digest."""
+    pub.put(counted(key, msg, counters))
 
 
 _loop_cpu0: list[float] = []  # CPU seconds when this process's tick loop began, once

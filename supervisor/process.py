@@ -32,9 +32,8 @@ from rant.messages import (
     SupervisorDone,
     TickStart,
     WheelCmd,
-    encode,
 )
-from rant.radio import Counters, Radio, put, write_stats
+from rant.radio import Counters, Radio, counted, put, write_stats
 from rant.rng import stream
 from rant.transport import Deadline, Inbound, Node, make_config
 from supervisor.checkpoint import (
@@ -267,10 +266,9 @@ class SupervisorProcess:
         stop = self.judge.stop_reason
         done = SupervisorDone(tick=t, n_down=n_down, stop=stop,  # type: ignore[arg-type]
                               hotspots=self.judge.hotspots_found)
+        payload = counted(self.keys.supervisor_done(), done, self.counters)
         if publish:
-            put(self.pub_done, self.keys.supervisor_done(), done, self.counters)
-        else:
-            self.counters.record(self.keys.supervisor_done(), encode(done))
+            self.pub_done.put(payload)
         self.starts.pop(t, None)
         self.done.pop(t, None)
         self.tick = t + 1

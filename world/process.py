@@ -32,9 +32,8 @@ from rant.messages import (
     TickStart,
     Truth,
     WheelCmd,
-    encode,
 )
-from rant.radio import Counters, put, write_stats
+from rant.radio import Counters, counted, put, write_stats
 from rant.transport import Deadline, Inbound, Node, make_config
 from world.journal import JOURNAL, TruthJournal, write_npz
 
@@ -323,13 +322,12 @@ class WorldProcess:
                           compass=float(rd.compass), ir=rd.ir.tolist(),
                           n_down=self.n_down[r], gps=gps,
                           truth=None if pose is None else [float(v) for v in pose])
+            # Digest as if sent on the robot's own key: results do not see the bundling.
+            payload = counted(self.keys.sensors(r), msg, self.counters)
             host = self.host_of.get(r, -1)
             if host < 0:
-                put(self.pub_sensors[r], self.keys.sensors(r), msg, self.counters)
+                self.pub_sensors[r].put(payload)
             else:
-                # Digest as if sent on the robot's own key: results do not see the bundling.
-                payload = encode(msg)
-                self.counters.record(self.keys.sensors(r), payload)
                 bundles.setdefault(host, []).append(payload)
         for host, payloads in bundles.items():
             pub = self.pub_host_sensors.get(host)
