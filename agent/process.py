@@ -208,10 +208,7 @@ class AgentHost:
             self.cores[int(robot)].accept_sensors(item.payload)
             self.need_ready = False  # admitted: answering every hello would only load the world
         elif topic == "hsensors":
-            payloads = bundle.unpack(item.payload)
-            if payloads is None:
-                self.codec.invalid += 1
-            for payload in payloads or ():
+            for payload in self.codec.unbundle(item.payload):
                 msg = self.codec.decode(Sensors, payload)
                 core = self.cores.get(msg.robot) if isinstance(msg, Sensors) else None
                 if core is None:

@@ -14,6 +14,8 @@ from typing import Annotated, Literal
 import msgspec
 from msgspec import Meta
 
+from rant import bundle
+
 # Bounds are generous sanity limits, not physics: they keep hostile numbers out.
 Coord = Annotated[float, Meta(ge=-100.0, le=100.0)]  # m, world frame
 Angle = Annotated[float, Meta(ge=-1000.0, le=1000.0)]  # rad, any winding
@@ -250,6 +252,17 @@ class Codec:
             dec = msgspec.msgpack.Decoder(tp)
             self._decoders[tp] = dec
         return dec
+
+    def unbundle(self, data: bytes) -> list[bytes]:
+        """The payloads of a bundle (``rant.bundle``); none, counted invalid, if ill-formed.
+
+        Each payload is then decoded and checked like one that came on its own key.
+        """
+        payloads = bundle.unpack(data)
+        if payloads is None:
+            self.invalid += 1
+            return []
+        return payloads
 
     def decode(self, tp: object, data: bytes, sender: int | None = None) -> object | None:
         """Decode ``data`` as ``tp`` (a Struct type or union); ``None`` if invalid.

@@ -18,7 +18,6 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rant import bundle
 from rant.config import Config
 from rant.keys import Keys
 from rant.lifecycle import begin_loop, run_dir, run_id
@@ -158,10 +157,7 @@ class SupervisorProcess:
         elif topic == "hostdone":
             # Each item is validated as a WHEEL_CMD; which robots a host carries is the
             # world's to check (hosting is off with --secure, where keys are per robot).
-            payloads = bundle.unpack(item.payload)
-            if payloads is None:
-                self.codec.invalid += 1
-            for payload in payloads or ():
+            for payload in self.codec.unbundle(item.payload):
                 self._accept(KIND_CMD, payload, None)
         elif topic == "tick":
             self._accept(KIND_TICK, item.payload, None)

@@ -179,7 +179,7 @@ class WorldProcess:
             self._on_cmd(msg, item.payload, waiting)
         elif item.topic == "hcmd":
             host = self.keys.robot_of(item.key)
-            for payload in self._unbundle(item.payload):
+            for payload in self.codec.unbundle(item.payload):
                 msg = self.codec.decode(WheelCmd, payload)
                 if isinstance(msg, WheelCmd) and self.host_of.get(msg.robot, -1) != host:
                     self.codec.invalid += 1  # not a robot of that host: refused as forged
@@ -204,14 +204,6 @@ class WorldProcess:
                         self.host_of.pop(msg.id, None)
         elif item.topic == "alive":
             self._liveliness(item)
-
-    def _unbundle(self, data: bytes) -> list[bytes]:
-        """A host's bundle as its payloads; an ill-formed one counts as invalid input."""
-        payloads = bundle.unpack(data)
-        if payloads is None:
-            self.codec.invalid += 1
-            return []
-        return payloads
 
     def _on_cmd(self, msg: object, payload: bytes, waiting: dict[str, Any] | None) -> None:
         """Keep a valid WHEEL_CMD of this tick from a live robot (``payload``: its bytes)."""
