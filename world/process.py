@@ -273,7 +273,7 @@ class WorldProcess:
             put(self.pub_truth, "", Truth(tick=t, robots=live, x=[p[0] for p in poses],
                                           y=[p[1] for p in poses],
                                           theta=[p[2] for p in poses]))
-        self._publish_sensors(t, live, readings)
+        self._publish_sensors(t, live, readings, poses)
         c2 = time.perf_counter()
         waiting: dict[str, Any] = {"cmd": {}, "raw": {}, "sdone": None}
         self._wait(waiting, lambda: all(r in waiting["cmd"] for r in self.live), t)
@@ -302,14 +302,18 @@ class WorldProcess:
         if self.pending_join:
             self._admit()
 
-    def _publish_sensors(self, t: int, live: list[int], readings: list[Any]) -> None:
-        """SENSORS(t) of every live robot: on its own key, or bundled for its host."""
+    def _publish_sensors(self, t: int, live: list[int], readings: list[Any],
+                         poses: list[tuple[float, float, float]]) -> None:
+        """SENSORS(t) of every live robot: on its own key, or bundled for its host.
+
+        ``poses`` are the live robots' true poses, sent only in ``truth`` localisation.
+        """
         oracle = self.cfg.run.localisation == "truth"
         bundles: dict[int, list[bytes]] = {}
-        for r in live:
+        for r, true_pose in zip(live, poses, strict=True):
             rd = readings[r]
             gps = None if rd.gps is None else [float(rd.gps[0]), float(rd.gps[1])]
-            pose = self.sim.true_pose(r) if oracle else None
+            pose = true_pose if oracle else None
             msg = Sensors(tick=t, robot=r, enc_l=float(rd.enc_l), enc_r=float(rd.enc_r),
                           compass=float(rd.compass), ir=rd.ir.tolist(),
                           n_down=self.n_down[r], gps=gps,
