@@ -82,7 +82,6 @@ class RayCaster:
     def __init__(self, layout: IRLayout, half_size: float, circles: np.ndarray,
                  half_length: float, half_width: float) -> None:
         """``circles`` rows (x, y, r), m; robot body boxes of the given half sizes."""
-        self.layout = layout
         self.half = float(half_size)
         circles = np.ascontiguousarray(circles.reshape(-1, 3), dtype=float)
         self.cx, self.cy, self.cr = (circles[:, k].copy() for k in range(3))
@@ -147,11 +146,6 @@ def ir_readings(dist: np.ndarray, layout: IRLayout, s: SensorSection,
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     """Angle(s) wrapped to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def compass_readings(theta: np.ndarray, s: SensorSection, rng: np.random.Generator) -> np.ndarray:
-    """Heading (paper convention) plus N(0, compass_sigma^2), wrapped; one per robot."""
-    return wrap_angle(theta + s.compass_sigma_rad * rng.standard_normal(len(theta)))
 
 
 def gps_readings(x: np.ndarray, y: np.ndarray, s: SensorSection, rng: np.random.Generator,

@@ -162,8 +162,9 @@ class WorldSim:
         s = self.cfg.world.sensors
         x, y, phi = self._x, self._y, self._phi
         enc = self.drive.take_encoders().tolist()
-        # compass_readings, per robot in Python floats (the same IEEE operations; Python's
-        # float % is numpy's remainder): fewer numpy calls for a handful of robots.
+        # Compass: heading (paper convention) plus N(0, compass_sigma^2), wrapped to
+        # [-pi, pi) as wrap_angle does, per robot in Python floats (Python's float % is
+        # numpy's remainder): fewer numpy calls for a handful of robots.
         sigma = s.compass_sigma_rad
         noise = self._rng_compass.standard_normal(self.n_robots).tolist()
         compass = [((HALF_PI - p) + sigma * z + PI) % TWO_PI - PI

@@ -26,13 +26,10 @@ class TerrainField:
 
     def multiplier(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Slip multiplier at positions (x, y) in m; points off the arena use the edge patch."""
-        last = self.cells - 1
-        i = np.minimum(np.maximum(((x + self.half) / self.cell_m).astype(np.intp), 0), last)
-        j = np.minimum(np.maximum(((y + self.half) / self.cell_m).astype(np.intp), 0), last)
-        return self.grid[i, j]
+        return self.multiplier_xy(np.stack((x, y), axis=1))
 
     def multiplier_xy(self, xy: np.ndarray) -> np.ndarray:
-        """:meth:`multiplier` of positions given as rows (x, y), (n, 2): fewer numpy calls."""
+        """:meth:`multiplier` of positions given as rows (x, y), (n, 2), as the sim keeps them."""
         ij = np.minimum(np.maximum(((xy + self.half) / self.cell_m).astype(np.intp), 0),
                         self.cells - 1)
         return self.grid[ij[:, 0], ij[:, 1]]
