@@ -1,14 +1,15 @@
-"""Process lifecycle: SIGTERM behaves like Ctrl-C so every process writes its outputs."""
+"""Process lifecycle: SIGTERM behaves like Ctrl-C so every process writes its outputs; the
+tick loop's start (heap frozen, CPU marked)."""
 
 from __future__ import annotations
 
 import gc
+import resource
 import signal
 import types
 from pathlib import Path
 
 from rant.config import Config
-from rant.radio import mark_loop_start
 
 DEFAULT_RUN_ID = "default"
 
@@ -35,18 +36,29 @@ def run_dir(cfg: Config) -> Path:
     return path
 
 
+_loop_cpu0: list[float] = []  # CPU seconds when this process's tick loop began, once
+
+
+def process_cpu_s() -> float:
+    """User plus system CPU seconds this process has used so far."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
 def begin_loop() -> None:
     """The tick loop starts (later calls are no-ops): freeze the start-up heap, mark CPU.
 
     Imports leave 30,000 (agents) to 120,000 (world, with numba) long-lived objects that
     every full garbage collection would scan again; frozen, the collector skips them
-    (it cost the world 0.1 ms a tick). The CPU mark lets benchmarks leave start-up out.
+    (it cost the world 0.1 ms a tick). Start-up (imports, compiling, joining) costs
+    0.5-1.5 s of CPU per process; the CPU mark lets benchmarks leave it out.
     """
-    if not _began:
-        _began.append(True)
+    if not _loop_cpu0:
         gc.collect()
         gc.freeze()
-        mark_loop_start()
+        _loop_cpu0.append(process_cpu_s())
 
 
-_began: list[bool] = []
+def loop_cpu_s() -> float:
+    """CPU seconds since :func:`begin_loop` (0 if the loop never began)."""
+    return process_cpu_s() - _loop_cpu0[0] if _loop_cpu0 else 0.0

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
+from rant.lifecycle import loop_cpu_s, process_cpu_s
 from rant.messages import encode
 
 
@@ -92,29 +93,10 @@ def put(pub: zenoh.Publisher, key: str, msg: object, counters: Counters | None =
     pub.put(counted(key, msg, counters))
 
 
-_loop_cpu0: list[float] = []  # CPU seconds when this process's tick loop began, once
-
-
-def _cpu_s() -> float:
-    ru = resource.getrusage(resource.RUSAGE_SELF)
-    return ru.ru_utime + ru.ru_stime
-
-
-def mark_loop_start() -> None:
-    """Note the CPU time at this process's first tick (later calls are no-ops).
-
-    Start-up (imports, compiling, joining) costs 0.5-1.5 s of CPU per process; the
-    benchmarks divide the CPU spent from here on by the ticks, not the whole process's.
-    """
-    if not _loop_cpu0:
-        _loop_cpu0.append(_cpu_s())
-
-
 def resource_usage() -> dict[str, float]:
     """CPU seconds (in all, and since the tick loop began) and peak RSS (MiB) so far."""
     ru = resource.getrusage(resource.RUSAGE_SELF)
-    cpu = ru.ru_utime + ru.ru_stime
-    return {"cpu_s": cpu, "loop_cpu_s": cpu - _loop_cpu0[0] if _loop_cpu0 else 0.0,
+    return {"cpu_s": process_cpu_s(), "loop_cpu_s": loop_cpu_s(),
             "peak_rss_mib": ru.ru_maxrss / 1024.0}
 
 
