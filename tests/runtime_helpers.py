@@ -5,8 +5,11 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +76,34 @@ def launch(out: Path, *args: str, connect: str | None = None) -> subprocess.Pope
     return subprocess.Popen([sys.executable, str(ROOT / "launch.py"), "--out", str(out),
                              "--quiet", *extra, *args], stdout=log, stderr=subprocess.STDOUT,
                             cwd=ROOT, start_new_session=True)
+
+
+@contextmanager
+def observed_launch(out: Path, run_id: str, robots: int,
+                    *args: str) -> Iterator[tuple[Observer, subprocess.Popen[bytes]]]:
+    """``launch.py`` for run ``run_id`` of ``robots`` robots, with an :class:`Observer` every
+    process connects to; the observer closes on leaving, finishing the launcher is the
+    caller's (:func:`finish`)."""
+    obs = Observer(run_id, robots)
+    try:
+        yield obs, launch(out, "--robots", str(robots), "--run-id", run_id, *args,
+                          connect=obs.endpoint)
+    finally:
+        obs.close()
+
+
+def free_port_pair(host: str = "127.0.0.1") -> int:
+    """A port P with P and P + 1 both free on ``host`` a moment ago (world, supervisor)."""
+    for _ in range(50):
+        with socket.socket() as a, socket.socket() as b:
+            a.bind((host, 0))
+            port = a.getsockname()[1]
+            try:
+                b.bind((host, port + 1))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no two adjacent free ports")
 
 
 def finish(proc: subprocess.Popen[bytes], timeout: float) -> int:

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from runtime_helpers import ROOT, Observer, finish, launch, pid_alive, pids, results
+from runtime_helpers import ROOT, finish, observed_launch, pid_alive, pids, results
 
 pytestmark = pytest.mark.slow
 
@@ -26,10 +26,7 @@ def _start_agent(run: Path, robot: int, observer: str) -> subprocess.Popen[bytes
 
 
 def test_killed_agent_restarts_and_rejoins(tmp_path: Path) -> None:
-    obs = Observer("rejoin1", 3)
-    try:
-        proc = launch(tmp_path, "--robots", "3", "--duration", "60", "--run-id", "rejoin1",
-                      connect=obs.endpoint)
+    with observed_launch(tmp_path, "rejoin1", 3, "--duration", "60") as (obs, proc):
         obs.wait_tick(150, timeout=60)
         os.kill(pids(tmp_path)["agent-1"], signal.SIGKILL)
         obs.wait_alive("agent/1", False, timeout=30)
@@ -38,8 +35,6 @@ def test_killed_agent_restarts_and_rejoins(tmp_path: Path) -> None:
         obs.wait_alive("agent/1", True, timeout=60)
         assert finish(proc, timeout=120) == 0
         assert again.wait(timeout=30) == 0
-    finally:
-        obs.close()
     res = results(tmp_path)
     assert res["stop_reason"] in ("time_limit", "all_hotspots")
     lost = [x for x in res["robots_lost"] if x["robot"] == 1]
@@ -54,16 +49,11 @@ def test_killed_agent_restarts_and_rejoins(tmp_path: Path) -> None:
 
 
 def test_world_dying_ends_the_run_cleanly_with_results(tmp_path: Path) -> None:
-    obs = Observer("wdie1", 3)
-    try:
-        proc = launch(tmp_path, "--robots", "3", "--duration", "600", "--run-id", "wdie1",
-                      connect=obs.endpoint)
+    with observed_launch(tmp_path, "wdie1", 3, "--duration", "600") as (obs, proc):
         obs.wait_tick(200, timeout=60)
         children = pids(tmp_path)
         os.kill(children["world"], signal.SIGKILL)
         code = finish(proc, timeout=60)
-    finally:
-        obs.close()
     assert code == 1
     assert not [n for n, pid in children.items() if pid_alive(pid)]
     res = results(tmp_path)
@@ -86,16 +76,11 @@ def test_killed_supervisor_resumes_from_checkpoint_without_losing_samples(tmp_pa
     ref = run_mission(resolve(load_config(overrides=[f'run.out="{tmp_path / "ref"}"', *common])),
                       quiet=True)
     run = tmp_path / "fault"
-    obs = Observer("svkill1", 3)
-    try:
-        proc = launch(run, "--robots", "3", "--duration", "40", "--seed", "4", "--run-id",
-                      "svkill1", "--set", "faults.checkpoint_period_s=2.0",
-                      connect=obs.endpoint)
+    with observed_launch(run, "svkill1", 3, "--duration", "40", "--seed", "4", "--set",
+                         "faults.checkpoint_period_s=2.0") as (obs, proc):
         obs.wait_tick(400, timeout=60)  # past the first checkpoints (every 62 ticks)
         os.kill(pids(run)["supervisor"], signal.SIGKILL)
         assert finish(proc, timeout=120) == 0
-    finally:
-        obs.close()
     res = results(run)
     assert res["stop_reason"] in ("time_limit", "all_hotspots")
     assert len(res["supervisor_restarts"]) == 1

@@ -18,7 +18,6 @@ import re
 import selectors
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -27,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from runtime_helpers import ROOT, results
+from runtime_helpers import ROOT, free_port_pair, results
 
 pytestmark = [
     pytest.mark.slow,
@@ -37,20 +36,6 @@ pytestmark = [
 ]
 
 ROBOTS = 2
-
-
-def free_port_pair() -> int:
-    """A port P with P and P + 1 both free a moment ago (world and supervisor)."""
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind(("0.0.0.0", 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind(("0.0.0.0", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no two adjacent free ports")
 
 
 def sh(*cmd: str, ns: str | None = None, check: bool = True) -> subprocess.CompletedProcess[str]:
@@ -127,7 +112,7 @@ def run_remote_mission(links: list[Link], out: Path, args: list[str],
                        during: Callable[[], None] | None = None) -> dict:
     """World + supervisor here, agent K in namespace K; ``during`` runs once all agents
     are started (fault injection); the results of the run."""
-    port = free_port_pair()
+    port = free_port_pair("0.0.0.0")
     launch = subprocess.Popen(
         [sys.executable, str(ROOT / "launch.py"), "--no-agents", "--listen",
          f"tcp/0.0.0.0:{port}", "--robots", str(ROBOTS), "--out", str(out), "--quiet",

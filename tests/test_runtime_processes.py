@@ -10,9 +10,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from runtime_helpers import Observer, finish, launch, pid_alive, pids, results
+from runtime_helpers import finish, observed_launch, pid_alive, pids, results
 
 from rant.config import load_config
+from rant.keys import Keys
 from rant.launcher import resolve, run_mission
 
 pytestmark = pytest.mark.slow
@@ -65,15 +66,10 @@ def test_same_seed_with_radio_loss_gives_identical_message_digests(tmp_path: Pat
 
 
 def test_sigkilled_agent_is_reported_and_run_completes(tmp_path: Path) -> None:
-    obs = Observer("kill1", 3)
-    try:
-        proc = launch(tmp_path, "--robots", "3", "--duration", "20", "--run-id", "kill1",
-                      connect=obs.endpoint)
+    with observed_launch(tmp_path, "kill1", 3, "--duration", "20") as (obs, proc):
         obs.wait_tick(150, timeout=60)
         os.kill(pids(tmp_path)["agent-1"], signal.SIGKILL)
         assert finish(proc, timeout=120) == 0
-    finally:
-        obs.close()
     res = results(tmp_path)
     assert res["stop_reason"] in ("time_limit", "all_hotspots")
     lost = res["robots_lost"]
@@ -82,16 +78,11 @@ def test_sigkilled_agent_is_reported_and_run_completes(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_on_launch_stops_every_child_and_writes_results(tmp_path: Path) -> None:
-    obs = Observer("ctrlc1", 3)
-    try:
-        proc = launch(tmp_path, "--robots", "3", "--duration", "600", "--run-id", "ctrlc1",
-                      connect=obs.endpoint)
+    with observed_launch(tmp_path, "ctrlc1", 3, "--duration", "600") as (obs, proc):
         obs.wait_tick(50, timeout=60)
         children = pids(tmp_path)
         proc.send_signal(signal.SIGINT)
         code = finish(proc, timeout=60)
-    finally:
-        obs.close()
     assert code == 130
     assert len(children) == 5
     assert not [name for name, pid in children.items() if pid_alive(pid)]
@@ -125,8 +116,7 @@ def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path, hosted
 
     robots = 3
     run_id = f"junk{int(hosted)}"
-    obs = Observer(run_id, robots)
-    k = obs.keys
+    k = Keys(run_id)
     keys = [k.tick(), k.supervisor_done(), k.stop(), k.env(), k.progress(), k.hello("world"),
             k.hello("supervisor"), k.ready("supervisor"), k.truth(), f"{k.root}/unknown/key"]
     for r in range(robots):
@@ -141,9 +131,7 @@ def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path, hosted
                                            n_up=0))])]
     rng = np.random.default_rng(3)
     extra = ("--set", "run.agents_per_process=3") if hosted else ()
-    try:
-        proc = launch(tmp_path, "--robots", str(robots), "--duration", "16", "--run-id",
-                      run_id, *extra, connect=obs.endpoint)
+    with observed_launch(tmp_path, run_id, robots, "--duration", "16", *extra) as (obs, proc):
         obs.wait_tick(20, timeout=60)
         pubs = [obs.node.publisher(key) for key in keys]
         for _ in range(5):
@@ -152,8 +140,6 @@ def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path, hosted
                     pub.put(payload)
         obs.wait_tick(300, timeout=60)
         code = finish(proc, timeout=120)
-    finally:
-        obs.close()
     assert code == 0
     res = results(tmp_path)
     assert res["stop_reason"] in ("time_limit", "all_hotspots")

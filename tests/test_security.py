@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import json
 import signal
-import socket
 import subprocess
 import sys
 from collections import Counter
@@ -18,7 +17,7 @@ from pathlib import Path
 import psutil
 import pytest
 import zenoh
-from runtime_helpers import ROOT, finish, launch, pids, results
+from runtime_helpers import ROOT, finish, free_port_pair, launch, pids, results
 
 from rant.config import TransportSection, load_config
 from rant.keys import Keys
@@ -28,20 +27,6 @@ from rant.security import roles
 from rant.transport import Deadline, Node, make_config
 
 JUNK = b"\xc1 not msgpack"  # 0xc1 is never used by msgpack: always invalid
-
-
-def free_port_pair() -> int:
-    """A port P with P and P + 1 both free a moment ago (world and supervisor)."""
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind(("127.0.0.1", 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no two adjacent free ports")
 
 
 def transport(secure: Path | None) -> TransportSection:
