@@ -41,16 +41,11 @@ def open_tun(name: str) -> int:
     return fd
 
 
-def enter_netns(path: str) -> None:
-    """Move this thread into the network namespace at ``path`` (``os.setns`` is 3.12+)."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        if libc.setns(fd, CLONE_NEWNET) != 0:
-            err = ctypes.get_errno()
-            raise OSError(err, f"setns({path}): {os.strerror(err)}")
-    finally:
-        os.close(fd)
+def enter_netns(fd: int) -> None:
+    """Move this thread into the network namespace open as ``fd`` (``os.setns`` is 3.12+)."""
+    if ctypes.CDLL(None, use_errno=True).setns(fd, CLONE_NEWNET) != 0:
+        err = ctypes.get_errno()
+        raise OSError(err, f"setns: {os.strerror(err)}")
 
 
 def main() -> int:
@@ -65,14 +60,15 @@ def main() -> int:
     args = ap.parse_args()
     if not 0.0 <= args.loss < 1.0 or args.delay_ms < 0.0:
         ap.error("--loss must be in [0, 1) and --delay-ms >= 0")
-    own = f"/proc/{os.getpid()}/ns/net"
-    home = os.open(own, os.O_RDONLY)
+    # Opened before leaving: /proc/<pid>/ns/net follows this thread once it has moved.
+    home = os.open(f"/proc/{os.getpid()}/ns/net", os.O_RDONLY)
+    away = os.open(f"/run/netns/{args.ns}", os.O_RDONLY)
     host = open_tun(args.host_dev)
-    enter_netns(f"/run/netns/{args.ns}")
+    enter_netns(away)
     peer = open_tun(args.peer_dev)
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.setns(home, CLONE_NEWNET)  # back home: the fds stay bound to their namespaces
+    enter_netns(home)  # back home: the fds stay bound to their namespaces
     os.close(home)
+    os.close(away)
 
     rng = random.Random(args.seed)
     delay = args.delay_ms / 1e3
