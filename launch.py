@@ -2,7 +2,7 @@
 
 import sys
 
-from rant.launcher import main
+from rant.app.launch_cmd import main
 
 if __name__ == "__main__":
     sys.exit(main())

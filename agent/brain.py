@@ -19,8 +19,8 @@ from agent.fsm import Command, Fsm, Sample, Weather
 from agent.ir import arc_index, ir_arcs, layout_bearings
 from agent.localisation import make_localiser, wheel_motion
 from agent.pf import Pose, wrap_angle
-from rant.config import Config
-from rant.messages import (
+from rant.core.config import Config
+from rant.core.messages import (
     Block,
     Bullseye,
     EnvState,
@@ -30,7 +30,7 @@ from rant.messages import (
     StopAll,
     Telemetry,
 )
-from rant.rng import stream
+from rant.core.rng import stream
 
 RadioIn = Union[SampleResponse, Block, StopAll]  # noqa: UP007 - kept readable as a runtime alias
 RadioOut = Union[SampleRequest, Bullseye, Telemetry]  # noqa: UP007

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agent.pf import Pose
-from rant.config import FSMSection
+from rant.core.config import FSMSection
 
 EXPLORE, BLOB, RECOVER, UNSTUCK = "EXPLORE", "BLOB", "RECOVER", "UNSTUCK"
 

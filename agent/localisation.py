@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from agent.pf import ParticleFilter, Pose, wrap_angle
-from rant.config import Config
-from rant.messages import Sensors
+from rant.core.config import Config
+from rant.core.messages import Sensors
 
 
 def wheel_motion(enc_l: float, enc_r: float, wheel_radius_m: float,

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agent.resample import systematic_resample
-from rant.config import PFSection
+from rant.core.config import PFSection
 
 
 def wrap_angle(a: NDArray[np.float64] | float) -> NDArray[np.float64] | float:

@@ -19,14 +19,14 @@ from collections import defaultdict
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
-from rant import bundle
-from rant.config import Config
-from rant.keys import Keys
-from rant.lifecycle import begin_loop, run_dir, run_id
-from rant.messages import Codec, EnvState, Hello, RadioDown, Ready, Sensors, Stop, WheelCmd
-from rant.radio import Counters, Radio, counted, put, write_stats
-from rant.rng import stream
-from rant.transport import Deadline, Inbound, Node, make_config
+from rant.core import bundle
+from rant.core.config import Config
+from rant.core.keys import Keys
+from rant.core.messages import Codec, EnvState, Hello, RadioDown, Ready, Sensors, Stop, WheelCmd
+from rant.core.rng import stream
+from rant.net.lifecycle import begin_loop, run_dir, run_id
+from rant.net.radio import Counters, Radio, counted, put, write_stats
+from rant.net.transport import Deadline, Inbound, Node, make_config
 
 log = logging.getLogger("rant.agent")
 
@@ -172,7 +172,7 @@ class AgentHost:
         self.keys = k = Keys(run_id(cfg))
         self.codec = Codec(cfg.run.robots)
         # Several robots in one process: one SENSORS and one WHEEL_CMD sample per tick for
-        # all of them, on keys named by the lowest robot id (rant.bundle).
+        # all of them, on keys named by the lowest robot id (rant.core.bundle).
         self.host = min(robots) if len(robots) > 1 else -1
         self.outbox: list[bytes] | None = [] if self.host >= 0 else None
         self.pub_host_cmd = (node.publisher(k.host_cmd(self.host), express=True)

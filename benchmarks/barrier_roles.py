@@ -1,7 +1,7 @@
 """One role of a bare lockstep run: the real process loops with trivial cores.
 
 Started by bench_barrier.py as separate OS processes, so the figures are the transport
-and barrier cost alone (kinematic sim, echo mind, echo judge from rant.doubles).
+and barrier cost alone (kinematic sim, echo mind, echo judge from rant.testing.doubles).
 """
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rant.cli import load_or_exit
-from rant.doubles import EchoJudge, EchoMind, KinematicSim
-from rant.lifecycle import install_signal_handlers
+from rant.net.flags import load_or_exit
+from rant.net.lifecycle import install_signal_handlers
+from rant.testing.doubles import EchoJudge, EchoMind, KinematicSim
 
 
 def cli() -> int:

@@ -14,8 +14,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rant.config import load_config
-from rant.topology import Topology
+from rant.core.config import load_config
+from rant.net.topology import Topology
 
 HERE = Path(__file__).resolve().parent
 

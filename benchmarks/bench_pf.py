@@ -13,7 +13,7 @@ from filterpy.monte_carlo import systematic_resample as filterpy_systematic
 
 from agent.pf import ParticleFilter
 from agent.resample import systematic_resample
-from rant.config import load_config
+from rant.core.config import load_config
 
 
 def per_tick_us(particles: int, ticks: int, seed: int) -> float:

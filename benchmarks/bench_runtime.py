@@ -22,8 +22,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rant.config import load_config
-from rant.launcher import resolve, run_mission
+from rant.analysis.mission import run_mission
+from rant.core.config import load_config
+from rant.launch.launcher import resolve
 
 DEFAULT_SECONDS = {1: 60.0, 5: 60.0, 20: 30.0, 50: 20.0, 100: 10.0}
 

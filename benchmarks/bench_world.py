@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from rant.config import load_config, with_overrides
+from rant.core.config import load_config, with_overrides
 from world.sim import WorldSim
 
 WARMUP_TICKS = 100  # ticks before timing: robots leave their spawn rows

@@ -6,8 +6,8 @@ import argparse
 import logging
 import sys
 
-from rant.cli import add_common_args, load_or_exit, overrides_from_args
-from rant.lifecycle import install_signal_handlers
+from rant.net.flags import add_common_args, load_or_exit, overrides_from_args
+from rant.net.lifecycle import install_signal_handlers
 
 
 def cli(argv: list[str] | None = None) -> int:

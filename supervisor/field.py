@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rant.config import Config
+from rant.core.config import Config
 
 # Rejection sampling of blob centres gives up after this many draws (the defaults need
 # a handful); reaching it means the config asks for an impossible layout.

@@ -18,10 +18,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rant.config import Config
-from rant.keys import Keys
-from rant.lifecycle import begin_loop, run_dir, run_id
-from rant.messages import (
+from rant.core.config import Config
+from rant.core.keys import Keys
+from rant.core.messages import (
     Codec,
     EnvState,
     Hello,
@@ -32,9 +31,10 @@ from rant.messages import (
     TickStart,
     WheelCmd,
 )
-from rant.radio import Counters, Radio, counted, put, write_stats
-from rant.rng import stream
-from rant.transport import Deadline, Inbound, Node, make_config
+from rant.core.rng import stream
+from rant.net.lifecycle import begin_loop, run_dir, run_id
+from rant.net.radio import Counters, Radio, counted, put, write_stats
+from rant.net.transport import Deadline, Inbound, Node, make_config
 from supervisor.checkpoint import (
     KIND_CMD,
     KIND_DONE,

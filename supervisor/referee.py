@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from rant.config import Config
-from rant.messages import Block, Bullseye, SampleRequest, SampleResponse, StopAll, Telemetry
-from rant.metrics import coverage_mask
-from rant.rng import stream
+from rant.core.config import Config
+from rant.core.coverage import coverage_mask
+from rant.core.messages import Block, Bullseye, SampleRequest, SampleResponse, StopAll, Telemetry
+from rant.core.rng import stream
 from supervisor.field import Field, build_field, gradient
 from supervisor.maps import SharedMaps
 
@@ -183,7 +183,8 @@ class Referee:
                 "blob_centers_m": self.field.centres_m.tolist()}
 
     def save(self, run_dir: Path) -> None:
-        """Write maps.npz, telemetry.npz, particles.npz, hotspots.json (read by rant.rundata)."""
+        """Write maps.npz, telemetry.npz, particles.npz, hotspots.json (read by
+        rant.analysis.rundata)."""
         run_dir = Path(run_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
         f, mp = self.field, self.maps

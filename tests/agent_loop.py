@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.brain import Brain
-from rant.config import Config
-from rant.messages import Sensors
+from rant.core.config import Config
+from rant.core.messages import Sensors
 from world.sim import SensorReading, WorldSim
 
 

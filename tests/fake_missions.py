@@ -1,4 +1,4 @@
-"""Stand-ins for rant.launcher.run_mission, imported by experiment workers in tests."""
+"""Stand-ins for rant.analysis.mission.run_mission, imported by experiment workers in tests."""
 
 from __future__ import annotations
 

@@ -13,10 +13,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from rant.config import load_config
-from rant.keys import Keys
-from rant.messages import Codec, Progress
-from rant.transport import Deadline, Node, free_tcp_endpoint, make_config
+from rant.core.config import load_config
+from rant.core.keys import Keys
+from rant.core.messages import Codec, Progress
+from rant.net.transport import Deadline, Node, free_tcp_endpoint, make_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from rant.config import default_dict
+from rant.core.config import default_dict
 
 G = 50
 HALF = 5.0

@@ -10,8 +10,8 @@ import pytest
 from agent_loop import to_sensors
 
 from agent.brain import Brain
-from rant.config import Config, load_config, with_overrides
-from rant.messages import (
+from rant.core.config import Config, load_config, with_overrides
+from rant.core.messages import (
     Block,
     Bullseye,
     EnvState,

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from rant.config import ConfigError, config_from_dict, load_config, with_overrides
+from rant.core.config import ConfigError, config_from_dict, load_config, with_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,7 +24,7 @@ def test_defaults_load_and_round_trip_through_toml(tmp_path: Path) -> None:
 
 
 def test_every_default_has_a_comment() -> None:
-    text = resources.files("rant").joinpath("default.toml").read_text()
+    text = resources.files("rant.core").joinpath("default.toml").read_text()
     lines = text.splitlines()
     for i, line in enumerate(lines):
         if re.match(r"^[a-z_]+\s*=", line):

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 from synthetic_run import results_dict, write_run
 
-from rant.config import load_config
+from rant.core.config import load_config
 from rant.experiments import RunSpec, SubprocessExecutor, grid, run_experiment, run_specs
 from rant.experiments.hypotheses import evaluate
 from rant.experiments.records import flatten, read_csv
@@ -101,7 +101,7 @@ def test_runner_records_failure_progress_csv_and_report(tmp_path: Path) -> None:
 
 
 def test_report_rebuilds_from_csv(tmp_path: Path) -> None:
-    from rant.cli_main import main
+    from rant.app.rant_cmd import main
 
     run_experiment("coordination", [1, 2], tmp_path, execute=_coordination_fake,
                    progress=None, plots=False)
@@ -155,7 +155,7 @@ def test_flatten_lists_and_nesting() -> None:
 
 
 def test_cli_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
-    from rant.cli_main import main
+    from rant.app.rant_cmd import main
 
     for argv in (["experiment", "nope"], ["experiment", "weather", "--seeds", "0"],
                  ["experiment", "weather", "--set", "run.bogus=1"],

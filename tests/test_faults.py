@@ -68,8 +68,9 @@ def test_world_dying_ends_the_run_cleanly_with_results(tmp_path: Path) -> None:
 def test_killed_supervisor_resumes_from_checkpoint_without_losing_samples(tmp_path: Path) -> None:
     import numpy as np
 
-    from rant.config import load_config
-    from rant.launcher import resolve, run_mission
+    from rant.analysis.mission import run_mission
+    from rant.core.config import load_config
+    from rant.launch.launcher import resolve
 
     common = ("run.robots=3", "run.duration_s=40.0", "run.seed=4", "faults.checkpoint_period_s=2.0")
     # The reference: the same run without a fault.

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rant.config import ConfigError, load_config
-from rant.rng import stream
+from rant.core.config import ConfigError, load_config
+from rant.core.rng import stream
 from supervisor.field import Grid, build_field, gradient
 
 CFG = load_config()

@@ -8,8 +8,8 @@ import numpy as np
 from matplotlib.image import imread
 from synthetic_run import write_run
 
-from rant import figures
-from rant.rundata import load_run, localisation_error
+from rant.analysis import figures
+from rant.analysis.rundata import load_run, localisation_error
 
 
 def _assert_png(path: Path, min_px: int = 300) -> None:

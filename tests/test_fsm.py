@@ -11,7 +11,7 @@ from agent_loop import to_sensors
 from agent.brain import Brain
 from agent.fsm import BLOB, EXPLORE, RECOVER, UNSTUCK, Fsm, IrArcs, Sample, Weather
 from agent.pf import Pose
-from rant.config import Config, load_config, with_overrides
+from rant.core.config import Config, load_config, with_overrides
 from world.sim import WorldSim
 
 CLEAR = IrArcs(0.0, 0.0, 0.0, 0.0)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from rant import inprocess
-from rant.config import load_config
-from rant.doubles import EchoJudge, EchoMind, KinematicSim
+from rant.core.config import load_config
+from rant.launch import inprocess
+from rant.testing.doubles import EchoJudge, EchoMind, KinematicSim
 
 
 def test_five_agents_see_every_tick_once_in_order(tmp_path: Path) -> None:

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rant import messages as m
+from rant.core import messages as m
 
 ROBOTS = 5
 coord = st.floats(-100, 100, allow_nan=False)

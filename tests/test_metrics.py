@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rant import metrics as mt
+from rant.analysis import metrics as mt
+from rant.core.coverage import coverage_mask
 
 CELLS = 2500
 
@@ -111,7 +112,7 @@ def test_coverage_mask_encoding() -> None:
     """-1 visited background, 1 hotspot, 2 covered hotspot, 0 other."""
     v = np.array([[True, True], [False, False]])
     b = np.array([[True, False], [True, False]])
-    assert mt.coverage_mask(v, b).tolist() == [[2, -1], [1, 0]]
+    assert coverage_mask(v, b).tolist() == [[2, -1], [1, 0]]
 
 
 def test_localisation_matched_by_tick() -> None:

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from rant.config import load_config
-from rant.launcher import resolve, run_mission
+from rant.analysis.mission import run_mission
+from rant.core.config import load_config
+from rant.launch.launcher import resolve
 
 pytestmark = pytest.mark.slow
 

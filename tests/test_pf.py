@@ -11,7 +11,7 @@ import pytest
 from agent_loop import LoopResult, run_loop
 
 from agent.pf import ParticleFilter
-from rant.config import Config, load_config, with_overrides
+from rant.core.config import Config, load_config, with_overrides
 
 SEED = 3
 

@@ -8,7 +8,7 @@ import pytest
 from rerun.chunk import RrdReader
 from synthetic_run import write_run
 
-from rant import recording
+from rant.analysis import recording
 
 
 @pytest.fixture(autouse=True)

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rant.config import load_config
-from rant.evaluate import blob_coverage_mask, evaluate_run
-from rant.messages import Block, Bullseye, SampleRequest, SampleResponse, StopAll, Telemetry
+from rant.analysis.evaluate import blob_coverage_mask, evaluate_run
+from rant.core.config import load_config
+from rant.core.messages import Block, Bullseye, SampleRequest, SampleResponse, StopAll, Telemetry
 from supervisor.referee import Referee
 
 CENTRES = [[-3.0, 3.0], [3.0, 3.0], [-3.0, -1.0], [3.0, -1.0]]

@@ -12,9 +12,10 @@ from pathlib import Path
 import pytest
 from runtime_helpers import finish, observed_launch, pid_alive, pids, results
 
-from rant.config import load_config
-from rant.keys import Keys
-from rant.launcher import resolve, run_mission
+from rant.analysis.mission import run_mission
+from rant.core.config import load_config
+from rant.core.keys import Keys
+from rant.launch.launcher import resolve
 
 pytestmark = pytest.mark.slow
 
@@ -111,8 +112,8 @@ def test_garbage_on_every_key_is_counted_and_nothing_dies(tmp_path: Path, hosted
     """Hostile payloads on every key (the hosted run adds its bundle keys and forged bundles)."""
     import numpy as np
 
-    from rant import bundle
-    from rant.messages import SampleRequest, WheelCmd, encode
+    from rant.core import bundle
+    from rant.core.messages import SampleRequest, WheelCmd, encode
 
     robots = 3
     run_id = f"junk{int(hosted)}"

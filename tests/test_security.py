@@ -19,12 +19,12 @@ import pytest
 import zenoh
 from runtime_helpers import ROOT, finish, free_port_pair, launch, pids, results
 
-from rant.config import TransportSection, load_config
-from rant.keys import Keys
-from rant.messages import Block, Stop, StopAll, encode
-from rant.security import main as security_main
-from rant.security import roles
-from rant.transport import Deadline, Node, make_config
+from rant.core.config import TransportSection, load_config
+from rant.core.keys import Keys
+from rant.core.messages import Block, Stop, StopAll, encode
+from rant.net.transport import Deadline, Node, make_config
+from rant.security.generate import main as security_main
+from rant.security.generate import roles
 
 JUNK = b"\xc1 not msgpack"  # 0xc1 is never used by msgpack: always invalid
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from rant import stats
+from rant.analysis import stats
 
 
 def test_summary_matches_hand_computed_t_interval() -> None:

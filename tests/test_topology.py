@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from rant.topology import Topology
+from rant.net.topology import Topology
 
 
 def test_supervisor_listens_on_the_next_port_of_the_same_host() -> None:

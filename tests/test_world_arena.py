@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rant.config import load_config, with_overrides
-from rant.rng import stream
+from rant.core.config import load_config, with_overrides
+from rant.core.rng import stream
 from world.arena import place_obstacles, robot_radius, spawn_poses
 from world.sim import WorldSim
 from world.terrain import TerrainField

@@ -17,7 +17,7 @@ import struct
 import numpy as np
 import pytest
 
-from rant.config import load_config, with_overrides
+from rant.core.config import load_config, with_overrides
 from world.sim import WorldSim
 
 CFG = load_config()

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rant.config import load_config, with_overrides
-from rant.rng import stream
+from rant.core.config import load_config, with_overrides
+from rant.core.rng import stream
 from world.sensors import IR_COUNT, ir_distance, ir_response, ray_frames
 from world.sim import WorldSim
 

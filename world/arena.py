@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-from rant.config import ArenaSection, RobotSection
+from rant.core.config import ArenaSection, RobotSection
 
 
 @dataclass(frozen=True)

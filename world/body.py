@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pymunk
 
-from rant.config import RobotSection, Weather
+from rant.core.config import RobotSection, Weather
 
 
 class DiffDrive:

@@ -17,11 +17,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rant import bundle
-from rant.config import Config
-from rant.keys import Keys
-from rant.lifecycle import begin_loop, run_dir, run_id
-from rant.messages import (
+from rant.core import bundle
+from rant.core.config import Config
+from rant.core.keys import Keys
+from rant.core.messages import (
     Codec,
     Hello,
     Progress,
@@ -33,8 +32,9 @@ from rant.messages import (
     Truth,
     WheelCmd,
 )
-from rant.radio import Counters, counted, put, write_stats
-from rant.transport import Deadline, Inbound, Node, make_config
+from rant.net.lifecycle import begin_loop, run_dir, run_id
+from rant.net.radio import Counters, counted, put, write_stats
+from rant.net.transport import Deadline, Inbound, Node, make_config
 from world.journal import JOURNAL, TruthJournal, write_npz
 
 log = logging.getLogger("rant.world")
@@ -109,7 +109,7 @@ class WorldProcess:
         k = self.keys
         self.pub_tick = node.publisher(k.tick(), express=True)
         self.pub_sensors = [node.publisher(k.sensors(r), express=True) for r in range(self.n)]
-        # Robots hosted several to a process get their body link bundled (rant.bundle).
+        # Robots hosted several to a process get their body link bundled (rant.core.bundle).
         self.host_of: dict[int, int] = {}
         self.pub_host_sensors: dict[int, Any] = {}
         self.pub_truth = node.publisher(k.truth())

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-from rant.config import ConfigError, SensorSection
+from rant.core.config import ConfigError, SensorSection
 from world.raykernel import cast_rays
 
 IR_COUNT = 16

@@ -1,7 +1,7 @@
 """The world's simulation core: pymunk arena, robot bodies and sensors, with no transport.
 
 :class:`WorldSim` is what the world process steps once per control tick: it holds the only
-true poses. Every random draw comes from ``rant.rng.stream(seed, "world", 0, purpose)``
+true poses. Every random draw comes from ``rant.core.rng.stream(seed, "world", 0, purpose)``
 with one purpose per use, so adding a draw for one purpose never shifts the others.
 Headings in and out follow the paper (theta from +y towards +x); pymunk's angle is
 ``phi = pi/2 - theta``.
@@ -16,8 +16,8 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
-from rant.config import Config
-from rant.rng import stream
+from rant.core.config import Config
+from rant.core.rng import stream
 from world.arena import Obstacle, add_static_shapes, place_obstacles, spawn_poses
 from world.body import DiffDrive, make_robot
 from world.sensors import (

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rant.config import ArenaSection
+from rant.core.config import ArenaSection
 
 
 class TerrainField:

@@ -2,7 +2,7 @@
 
 ``grid`` (pure) expands an experiment into run specs; ``run_specs`` executes them;
 ``run_experiment`` does both and writes ``runs.csv``, ``report.md`` and figures.
-Command line: ``rant experiment NAME ...`` or ``python -m rant.experiments NAME ...``.
+Command line: ``rant experiment NAME ...`` or ``python -m rant experiment NAME ...``.
 """
 
 from rant.experiments.definitions import NAMES, Condition, Experiment, RunSpec, experiment, grid

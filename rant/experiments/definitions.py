@@ -11,7 +11,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from rant.config import parse_override
+from rant.core.config import parse_override
 
 
 @dataclass(frozen=True)

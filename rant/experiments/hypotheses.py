@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from rant import stats
+from rant.analysis import stats
 from rant.experiments.records import number
 
 ALPHA = 0.05

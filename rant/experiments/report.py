@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from rant import figures, stats
+from rant.analysis import figures, stats
 from rant.experiments.definitions import Experiment
 from rant.experiments.hypotheses import Verdict, evaluate
 from rant.experiments.records import number

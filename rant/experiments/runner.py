@@ -22,10 +22,10 @@ from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any, TextIO
 
+from rant.analysis.rundata import load_run, mode_fraction
 from rant.experiments.definitions import RunSpec
 from rant.experiments.records import make_record, write_csv
 from rant.experiments.worker import DEFAULT_RUN_FN, resolve
-from rant.rundata import load_run, mode_fraction
 
 Execute = Callable[[RunSpec, Path], dict[str, Any]]
 KILL_GRACE_S = 20.0  # s (wall) a timed-out run gets to stop its processes before SIGKILL
@@ -110,7 +110,7 @@ class InProcessExecutor:
 
     def __call__(self, spec: RunSpec, run_dir: Path) -> dict[str, Any]:
         """Run ``spec`` into ``run_dir`` in this process."""
-        from rant.config import load_config
+        from rant.core.config import load_config
 
         cfg = load_config(self.config, run_overrides(spec, run_dir, self.tag))
         return dict(resolve(self.run_fn)(cfg, quiet=True))
@@ -224,7 +224,7 @@ def run_experiment(name: str, seeds: Sequence[int], out_dir: Path, jobs: int = 1
     """Grid, run, then write runs.csv, report.md and figures under ``out_dir``.
 
     Returns the records and the report's path. ``execute`` defaults to a
-    :class:`SubprocessExecutor` calling ``rant.launcher.run_mission``. ``retry_failed``
+    :class:`SubprocessExecutor` calling ``rant.analysis.mission.run_mission``. ``retry_failed``
     keeps the runs ``out_dir/runs.csv`` already has as ok and runs only the others.
     """
     from rant.experiments.definitions import experiment, grid

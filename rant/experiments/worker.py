@@ -1,7 +1,7 @@
 """Subprocess entry for one experiment run: ``python -m rant.experiments.worker JOB.json``.
 
 The job file names the run function (``module:function``, default
-``rant.launcher:run_mission``), the base config file and the overrides; the function's
+``rant.analysis.mission:run_mission``), the base config file and the overrides; the function's
 results dict is written to the job's ``result`` path. A failure exits non-zero with the
 traceback on stderr, which the runner keeps as the run's error.
 """
@@ -16,9 +16,9 @@ import types
 from pathlib import Path
 from typing import Any
 
-from rant.config import load_config
+from rant.core.config import load_config
 
-DEFAULT_RUN_FN = "rant.launcher:run_mission"
+DEFAULT_RUN_FN = "rant.analysis.mission:run_mission"
 
 
 def resolve(spec: str) -> Any:

@@ -12,8 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from rant.config import Config
-from rant.topology import Topology
+from rant.core.config import Config
+from rant.net.topology import Topology
 
 
 @dataclass

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from rant.lifecycle import loop_cpu_s, process_cpu_s
-from rant.messages import encode
+from rant.core.messages import encode
+from rant.net.lifecycle import loop_cpu_s, process_cpu_s
 
 
 @dataclass
@@ -79,7 +79,7 @@ class Radio:
 def counted(key: str, msg: object, counters: Counters | None) -> bytes:
     """``msg`` encoded and folded into the digest as sent on ``key``, ready to publish.
 
-    Callers that bundle payloads (``rant.bundle``) or replay a tick use it directly, so a
+    Callers that bundle payloads (``rant.core.bundle``) or replay a tick use it directly, so a
     digest never depends on how or whether the payload went out.
     """
     payload = encode(msg)  # type: ignore[arg-type]

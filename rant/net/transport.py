@@ -19,7 +19,7 @@ from typing import Any
 
 import zenoh
 
-from rant.config import TransportSection
+from rant.core.config import TransportSection
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from rant.config import Config
-from rant.messages import SampleRequest, SampleResponse, Sensors, Telemetry
-from rant.rng import stream
+from rant.core.config import Config
+from rant.core.messages import SampleRequest, SampleResponse, Sensors, Telemetry
+from rant.core.rng import stream
 
 
 @dataclass

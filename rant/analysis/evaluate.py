@@ -3,7 +3,7 @@
 It reads only files: ``maps.npz``, ``hotspots.json`` and ``telemetry.npz`` (written by the
 supervisor), ``trajectories_true.npz`` (written by the world) and ``config.toml`` (the
 resolved config). Localisation error is TELEMETRY matched to the truth by tick, so the
-agents never see the truth. ``python -m rant.evaluate RUN_DIR`` prints the blocks.
+agents never see the truth. ``python -m rant.analysis.evaluate RUN_DIR`` prints the blocks.
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from rant.config import Config, load_config
-from rant.metrics import coverage_mask, coverage_metrics, localisation_errors, match_errors
+from rant.analysis.metrics import coverage_metrics, localisation_errors, match_errors
+from rant.core.config import Config, load_config
+from rant.core.coverage import coverage_mask
 
 __all__ = ["blob_coverage_mask", "evaluate_run", "localisation_block"]
 
@@ -68,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     """Print the evaluation of each run folder given on the command line as JSON."""
     args = sys.argv[1:] if argv is None else argv
     if not args:
-        print("usage: python -m rant.evaluate RUN_DIR [RUN_DIR ...]", file=sys.stderr)
+        print("usage: python -m rant.analysis.evaluate RUN_DIR [RUN_DIR ...]", file=sys.stderr)
         return 2
     for d in args:
         print(json.dumps(evaluate_run(Path(d)), indent=2))

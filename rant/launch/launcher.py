@@ -1,4 +1,4 @@
-"""``launch.py``: start a mission's processes, watch them, stop them, write ``results.json``.
+"""Start a mission's processes, watch them, stop them, write ``results.json``.
 
 World, supervisor and N agents each run as their own OS process in their own process
 group. The launcher shows progress from the world's PROGRESS messages, stops every child
@@ -8,24 +8,27 @@ each group so no orphan survives), and always writes ``results.json``.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import signal
 import subprocess
 import sys
 import time
-import types
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from rant.cli import load_or_exit
-from rant.config import Config, override
-from rant.results import assemble_results, print_summary, runtime_facts, write_json_atomic
-from rant.topology import Topology
-from rant.transport import free_tcp_endpoint
+from rant.core.config import Config, override
+from rant.launch.results import (
+    Evaluator,
+    assemble_results,
+    print_summary,
+    runtime_facts,
+    write_json_atomic,
+)
+from rant.net.topology import Topology
+from rant.net.transport import free_tcp_endpoint
 
 STOP_GRACE_S = 15.0  # s (wall): how long children get to write outputs after STOP
 
@@ -34,67 +37,9 @@ class LaunchError(RuntimeError):
     """A child process failed to start or the run could not be set up."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The launcher's flags; every value maps onto a config key."""
-    p = argparse.ArgumentParser(prog="launch.py", description="Run one RANT mission.")
-    p.add_argument("--robots", type=int, help="team size N (run.robots)")
-    p.add_argument("--weather", choices=["clear", "fog", "rain"], help="run.weather")
-    p.add_argument("--seed", type=int, help="run seed (run.seed)")
-    p.add_argument("--duration", type=float, metavar="SIM_SECONDS",
-                   help="time limit in simulated seconds (run.duration_s)")
-    p.add_argument("--out", metavar="DIR", help="run folder (default runs/<run_id>/)")
-    p.add_argument("--run-id", help="key prefix rant/<run_id>/ (default: generated)")
-    p.add_argument("--listen", metavar="ENDPOINT",
-                   help="world's Zenoh listen endpoint, e.g. tcp/0.0.0.0:7447 for agents on "
-                        "other hosts; the supervisor listens on the same host at port+1 "
-                        "(default: two free loopback ports)")
-    p.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
-                   help="extra endpoint every process connects to (e.g. a zenohd router)")
-    p.add_argument("--config", metavar="FILE", help="TOML file laid over the defaults")
-    p.add_argument("--zenoh-config", metavar="FILE",
-                   help="json5 Zenoh config for every process; '{role}' in the path becomes "
-                        "world, supervisor, agent-K or observer")
-    p.add_argument("--secure", metavar="DIR",
-                   help="use DIR/{role}.json5 (credentials, ACL, TLS) as made by "
-                        "'python -m rant.security generate'")
-    p.add_argument("--radio-loss", type=float, metavar="P",
-                   help="radio drop probability for the chosen weather, in [0, 1)")
-    p.add_argument("--clock", choices=["lockstep", "realtime"], help="clock.mode")
-    p.add_argument("--localisation", choices=["pf", "none", "odometry", "gps", "truth"],
-                   help="run.localisation (truth = oracle upper bound)")
-    p.add_argument("--coordination", choices=["on", "off"], help="run.coordination")
-    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
-                   help="override any parameter, e.g. --set agent.pf.alpha=0.95")
-    p.add_argument("--no-agents", action="store_true",
-                   help="start only world and supervisor; agents join with python -m agent")
-    p.add_argument("--plots", action="store_true", help="write PNG figures into the run folder")
-    p.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the run")
-    p.add_argument("--viewer", action="store_true", help="open the rerun viewer afterwards")
-    p.add_argument("--quiet", action="store_true", help="no progress line, no summary")
-    return p
-
-
-def overrides_from(args: argparse.Namespace) -> list[str]:
-    """Config overrides implied by the launcher flags (then ``--set`` ones)."""
-    flags = {"robots": "run.robots", "weather": "run.weather", "seed": "run.seed",
-             "duration": "run.duration_s", "out": "run.out", "run_id": "run.run_id",
-             "clock": "clock.mode", "localisation": "run.localisation"}
-    out = [override(key, getattr(args, flag)) for flag, key in flags.items()
-           if getattr(args, flag) not in (None, "")]
-    if args.coordination:
-        out.append(override("run.coordination", args.coordination == "on"))
-    if args.zenoh_config:
-        out.append(override("transport.zenoh_config", str(Path(args.zenoh_config).resolve())))
-    if args.secure:
-        out.append(override("transport.zenoh_config",
-                            str(Path(args.secure).resolve() / "{role}.json5")))
-        out.append("run.agents_per_process=1")  # credentials and ACL are per robot
-    return [*out, *args.set]
-
-
 def resolve(cfg: Config, radio_loss: float | None = None) -> Config:
     """Fill run id and run folder, and apply a radio-loss override to the chosen weather."""
-    from rant.config import with_overrides
+    from rant.core.config import with_overrides
 
     run_id = cfg.run.run_id or f"{time.strftime('%Y%m%d-%H%M%S')}-s{cfg.run.seed}-p{os.getpid()}"
     out = Path(cfg.run.out or Path("runs") / run_id).resolve()
@@ -219,11 +164,11 @@ class Progress:
 
 def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) -> None:
     """Wait for the world to finish, showing progress; raise if a core child dies badly."""
-    from rant.keys import Keys
-    from rant.lifecycle import run_id
-    from rant.messages import Codec
-    from rant.messages import Progress as ProgressMsg
-    from rant.transport import Node, make_config
+    from rant.core.keys import Keys
+    from rant.core.messages import Codec
+    from rant.core.messages import Progress as ProgressMsg
+    from rant.net.lifecycle import run_id
+    from rant.net.transport import Node, make_config
 
     keys = Keys(run_id(cfg))
     codec = Codec(cfg.run.robots)
@@ -269,13 +214,15 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             raise LaunchError(f"world exited with code {code}; see {world.log}")
 
 
-def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
-                world_listen: str | None = None, connect: Sequence[str] = (),
-                stream: TextIO | None = None) -> dict[str, Any]:
+def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = False,
+           no_agents: bool = False, world_listen: str | None = None,
+           connect: Sequence[str] = (), stream: TextIO | None = None) -> dict[str, Any]:
     """Run one mission as separate OS processes; returns the results dict (also on disk).
 
-    ``cfg`` must be resolved (:func:`resolve`). Raises :class:`LaunchError` if a child
-    fails to start; ``KeyboardInterrupt`` is handled: children stopped, results written.
+    ``cfg`` must be resolved (:func:`resolve`). ``evaluate`` turns the run folder into the
+    ``metrics`` and ``localisation`` blocks (the analysis layer's evaluator; None leaves
+    them empty). Raises :class:`LaunchError` if a child fails to start;
+    ``KeyboardInterrupt`` is handled: children stopped, results written.
     """
     stream = stream or sys.stderr
     out = Path(cfg.run.out)
@@ -324,7 +271,8 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
 
     if recover(out):
         error = error or "world died: true trajectories recovered from its journal"
-    results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error)
+    results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error,
+                               evaluate=evaluate)
     results["supervisor_restarts"] = mission.supervisor_restarts
     write_json_atomic(out / "results.json", results)
     write_json_atomic(out / "runtime.json", runtime_facts(out))
@@ -333,44 +281,3 @@ def run_mission(cfg: Config, *, quiet: bool = False, no_agents: bool = False,
     if not quiet:
         print_summary(results, out, stream)
     return results
-
-
-def _interrupt_on_sigterm() -> None:
-    def handler(signum: int, frame: types.FrameType | None) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    signal.signal(signal.SIGTERM, handler)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry of ``launch.py``."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.radio_loss is not None and not 0.0 <= args.radio_loss < 1.0:
-        parser.error(f"--radio-loss must be in [0, 1), got {args.radio_loss}")
-    if args.robots is not None and args.robots < 1:
-        parser.error(f"--robots must be at least 1, got {args.robots}")
-    if args.secure and args.zenoh_config:
-        parser.error("--secure and --zenoh-config both set the Zenoh config: give one")
-    if args.secure and not (Path(args.secure) / "world.json5").is_file():
-        parser.error(f"--secure {args.secure}: no world.json5 there; make the folder with "
-                     "'python -m rant.security generate --robots N --out DIR'")
-    if args.listen:
-        try:
-            Topology.from_listen(args.listen)
-        except ValueError as exc:
-            parser.error(str(exc))
-    cfg = resolve(load_or_exit(args.config, overrides_from(args), parser.prog), args.radio_loss)
-    _interrupt_on_sigterm()
-    try:
-        results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
-                              world_listen=args.listen, connect=args.connect)
-    except LaunchError as exc:
-        print(f"launch.py: error: {exc}", file=sys.stderr)
-        return 1
-    out = Path(cfg.run.out)
-    if args.plots or args.rrd or args.viewer:
-        from rant.outputs import write_extras
-
-        write_extras(out, plots=args.plots, rrd=args.rrd, viewer=args.viewer)
-    return 130 if results.get("stop_reason") == "interrupted" else 0

@@ -12,11 +12,11 @@ def write_extras(out: Path, *, plots: bool, rrd: str | None, viewer: bool) -> li
     """Write figures (``plots``), a recording (``rrd`` path or, for ``viewer``, a default)."""
     written: list[Path] = []
     if plots:
-        from rant.figures import make_run_figures
+        from rant.analysis.figures import make_run_figures
 
         written += make_run_figures(out)
     if rrd or viewer:
-        from rant.recording import open_viewer, write_recording
+        from rant.analysis.recording import open_viewer, write_recording
 
         path = write_recording(out, Path(rrd) if rrd else out / "run.rrd")
         written.append(path)

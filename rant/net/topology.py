@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rant.transport import free_tcp_endpoint
+from rant.net.transport import free_tcp_endpoint
 
 
 @dataclass

@@ -11,13 +11,13 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from rant.config import Config, ConfigError, load_config, override
+from rant.core.config import Config, ConfigError, load_config, override
 
 
 def add_common_args(parser: argparse.ArgumentParser) -> None:
     """Flags every RANT process accepts."""
     parser.add_argument("--config", metavar="FILE", default=None,
-                        help="TOML file laid over the defaults (rant/default.toml)")
+                        help="TOML file laid over the defaults (rant/core/default.toml)")
     parser.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
                         help="override one parameter, e.g. --set agent.pf.alpha=0.95")
     parser.add_argument("--mode", choices=["peer", "client"], default=None,
@@ -47,6 +47,6 @@ def load_or_exit(path: str | None, overrides: Sequence[str], prog: str) -> Confi
         return load_config(path, overrides)
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
-        print(f"{prog}: see rant/default.toml for every key, its unit and default",
+        print(f"{prog}: see rant/core/default.toml for every key, its unit and default",
               file=sys.stderr)
         raise SystemExit(2) from exc

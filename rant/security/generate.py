@@ -6,7 +6,7 @@ Writes one Zenoh json5 file per role into a folder that ``launch.py --secure DIR
 - user/password authentication for every role (random passwords from :mod:`secrets`);
   the two listeners (world, supervisor) check them against ``credentials.txt``;
 - an ``access_control`` block at the world and the supervisor, default deny, that lets
-  each role exchange exactly the keys of :mod:`rant.keys` its process uses;
+  each role exchange exactly the keys of :mod:`rant.core.keys` its process uses;
 - with ``--tls``: a throw-away local CA, one certificate per role (CN = role), mutual TLS,
   certificates inlined as base64 so a role's file is all a remote host needs.
 
@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rant.keys import Keys
+from rant.core.keys import Keys
 
 CREDENTIALS = "credentials.txt"
 MANIFEST = "manifest.json"
@@ -352,5 +352,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())

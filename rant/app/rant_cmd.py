@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from rant.config import ConfigError, load_config
+from rant.core.config import ConfigError, load_config
 
 
 def _int_list(text: str) -> list[int]:
@@ -128,5 +128,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _report(args, p)
 
 
-if __name__ == "__main__":
-    sys.exit(main())

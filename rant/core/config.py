@@ -1,6 +1,6 @@
 """Run configuration: frozen dataclasses loaded from TOML, strictly checked.
 
-Defaults live in exactly one place, ``rant/default.toml`` (each key with its unit and
+Defaults live in exactly one place, ``rant/core/default.toml`` (each key with its unit and
 reason). A user file and ``section.key=value`` overrides are laid over it; an unknown or
 ill-typed key raises :class:`ConfigError` naming the key and the file it came from.
 """
@@ -20,7 +20,7 @@ from typing import Any, Literal, get_args, get_origin
 
 import tomli_w
 
-DEFAULT_SOURCE = "rant/default.toml"
+DEFAULT_SOURCE = "rant/core/default.toml"
 
 
 class ConfigError(ValueError):
@@ -399,7 +399,7 @@ def _build(cls: type, data: dict[str, Any], prefix: str, origins: dict[str, str]
 
 def default_dict() -> dict[str, Any]:
     """The shipped defaults as a nested dict."""
-    text = resources.files("rant").joinpath("default.toml").read_text(encoding="utf-8")
+    text = resources.files("rant.core").joinpath("default.toml").read_text(encoding="utf-8")
     return tomllib.loads(text)
 
 

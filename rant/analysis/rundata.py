@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from rant import messages
+from rant.core import messages
 
 MODE_NAMES: tuple[str, ...] = typing.get_args(typing.get_type_hints(messages.Telemetry)["mode"])
 

@@ -14,7 +14,7 @@ from typing import Annotated, Literal
 import msgspec
 from msgspec import Meta
 
-from rant import bundle
+from rant.core import bundle
 
 # Bounds are generous sanity limits, not physics: they keep hostile numbers out.
 Coord = Annotated[float, Meta(ge=-100.0, le=100.0)]  # m, world frame
@@ -254,7 +254,7 @@ class Codec:
         return dec
 
     def unbundle(self, data: bytes) -> list[bytes]:
-        """The payloads of a bundle (``rant.bundle``); none, counted invalid, if ill-formed.
+        """The payloads of a bundle (``rant.core.bundle``); none, counted invalid, if ill-formed.
 
         Each payload is then decoded and checked like one that came on its own key.
         """

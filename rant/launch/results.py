@@ -9,12 +9,13 @@ from __future__ import annotations
 import json
 import logging
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
-from rant.config import Config
+from rant.core.config import Config
 
-log = logging.getLogger("rant.results")
+log = logging.getLogger("rant.launch.results")
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -42,8 +43,12 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
+Evaluator = Callable[[Path], dict[str, Any]]
+
+
 def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted: bool = False,
-                     error: str | None = None) -> dict[str, Any]:
+                     error: str | None = None,
+                     evaluate: Evaluator | None = None) -> dict[str, Any]:
     """The run's results dict from the per-process stats files and the evaluator."""
     proc = out / "proc"
     world = _read(proc / "world.json")
@@ -84,10 +89,10 @@ def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted:
     }
     if error is not None:
         results["error"] = error
+    if evaluate is None:
+        return _clean(results)
     try:
-        from rant.evaluate import evaluate_run
-
-        results.update(evaluate_run(out))
+        results.update(evaluate(out))
     except Exception as exc:  # results must be written whatever the evaluator thinks
         log.warning("evaluation failed: %s", exc)
         results["evaluation_error"] = f"{type(exc).__name__}: {exc}"

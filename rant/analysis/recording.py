@@ -21,7 +21,7 @@ import numpy as np
 import rerun as rr
 from matplotlib import colormaps
 
-from rant.rundata import RunData, load_run, localisation_error
+from rant.analysis.rundata import RunData, load_run, localisation_error
 
 APP_ID = "rant"
 

@@ -4,7 +4,7 @@ One function per key so no process spells a key by hand. The tree:
 
 - ``robot/<k>/sensors``, ``robot/<k>/cmd`` — body link (world <-> its agent, lossless)
 - ``host/<h>/sensors``, ``host/<h>/cmd`` — the same, bundled for the robots hosted by one
-  process whose lowest robot id is ``h`` (``rant.bundle``)
+  process whose lowest robot id is ``h`` (``rant.core.bundle``)
 - ``radio/up/<k>``, ``radio/down/<k>`` — radio (agent <-> supervisor, lossy)
 - ``clock/hello/<role>``, ``clock/ready/<role>/<k>``, ``clock/tick``,
   ``clock/done/supervisor``, ``clock/stop`` — lockstep clock (an agent's ``cmd`` is its done)

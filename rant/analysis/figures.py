@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
-from rant.rundata import RunData, load_run, localisation_error
+from rant.analysis.rundata import RunData, load_run, localisation_error
 
 DPI = 110
 # Paper Fig. 2 encoding: -1 visited background, 0 unvisited background, 1 missed blob cell,

@@ -9,7 +9,7 @@ import signal
 import types
 from pathlib import Path
 
-from rant.config import Config
+from rant.core.config import Config
 
 DEFAULT_RUN_ID = "default"
 
