@@ -182,6 +182,11 @@ class Referee:
                 "counts": dict(self.counts),
                 "blob_centers_m": self.field.centres_m.tolist()}
 
+    def maps_state(self) -> dict[str, np.ndarray]:
+        """The shared maps now (views: copy before keeping them)."""
+        mp = self.maps
+        return {"P": mp.P, "V": mp.V, "B": mp.B, "C": mp.C}
+
     def save(self, run_dir: Path) -> None:
         """Write maps.npz, telemetry.npz, particles.npz, hotspots.json (read by
         rant.analysis.rundata)."""

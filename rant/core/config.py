@@ -51,6 +51,11 @@ class ClockSection:
     startup_timeout_s: float
     message_timeout_s: float
     hello_period_s: float
+    rejoin_hello_period_s: float
+    ready_repeat_s: float
+    poll_s: float
+    progress_period_s: float
+    stop_linger_s: float
 
 
 @dataclass(frozen=True)
@@ -239,6 +244,7 @@ class AgentSection:
 
 @dataclass(frozen=True)
 class SupervisorSection:
+    snapshot_period_s: float
     grid_cells: int
     field_seed: int
     blob_count: int
@@ -487,6 +493,8 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
         fail("agent.pf.alpha", "must be in [0, 1]")
     if not 0.0 < cfg.supervisor.evaporation <= 1.0:
         fail("supervisor.evaporation", "must be in (0, 1]")
+    if cfg.supervisor.snapshot_period_s <= 0:
+        fail("supervisor.snapshot_period_s", "must be positive")
     if cfg.world.physics_substeps < 1:
         fail("world.physics_substeps", "must be at least 1")
 

@@ -7,7 +7,8 @@ One function per key so no process spells a key by hand. The tree:
   process whose lowest robot id is ``h`` (``rant.core.bundle``)
 - ``radio/up/<k>``, ``radio/down/<k>`` — radio (agent <-> supervisor, lossy)
 - ``clock/hello/<role>``, ``clock/ready/<role>/<k>``, ``clock/tick``,
-  ``clock/done/supervisor``, ``clock/stop`` — lockstep clock (an agent's ``cmd`` is its done)
+  ``clock/done/supervisor``, ``clock/resync``, ``clock/stop`` — lockstep clock (an agent's
+  ``cmd`` is its done)
 - ``truth/all`` — true poses of the team each tick (evaluator and recorder only)
 - ``env`` — weather state; ``progress`` — run progress for the launcher
 - ``alive/<role>/<k>`` — liveliness tokens
@@ -56,9 +57,17 @@ class Keys:
         """Join handshake answer."""
         return f"{self.root}/clock/ready/{role}/{ident}"
 
+    def ready_all(self) -> str:
+        """Every READY of the run (the world's subscription)."""
+        return f"{self.root}/clock/ready/**"
+
     def tick(self) -> str:
         """World -> supervisor: tick start with the live set."""
         return f"{self.root}/clock/tick"
+
+    def resync(self) -> str:
+        """World -> a restarted supervisor: the tick in progress and its commands so far."""
+        return f"{self.root}/clock/resync"
 
     def supervisor_done(self) -> str:
         """Supervisor -> world: tick done with per-robot radio counts."""
@@ -83,6 +92,20 @@ class Keys:
     def alive(self, role: str, ident: int | str = 0) -> str:
         """Liveliness token of a process."""
         return f"{self.root}/alive/{role}/{ident}"
+
+    def alive_all(self) -> str:
+        """Every liveliness token of the run."""
+        return f"{self.root}/alive/**"
+
+    def parse_alive(self, key: str) -> tuple[str, str] | None:
+        """``(role, id)`` of a liveliness key of this run, or None for any other key."""
+        prefix = f"{self.root}/alive/"
+        if not key.startswith(prefix):
+            return None
+        parts = key[len(prefix):].split("/")
+        if len(parts) != 2 or not all(parts):
+            return None
+        return parts[0], parts[1]
 
     def robot_of(self, key: str) -> int | None:
         """The robot id in the last chunk of ``key``, or None if it is not an integer."""

@@ -99,6 +99,20 @@ class TickStart(_Msg, tag="TICK"):
     live: Annotated[list[RobotId], Meta(max_length=100_000)]
 
 
+class Resync(_Msg, tag="RESYNC"):
+    """World -> a restarted supervisor: tick ``tick`` with its live set and the agents'
+    commands of it received so far (each the WHEEL_CMD bytes as the agent sent them).
+
+    The new supervisor may have subscribed after TICK(t) and some commands went out, so
+    the world, which holds them, repeats them on a key of its own: every key keeps one
+    writer. Idempotent at the supervisor (first of each kept).
+    """
+
+    tick: Tick
+    live: Annotated[list[RobotId], Meta(max_length=100_000)]
+    cmds: Annotated[list[Annotated[bytes, Meta(max_length=4096)]], Meta(max_length=100_000)]
+
+
 class SupervisorDone(_Msg, tag="SUPERVISOR_DONE"):
     """Supervisor -> world: tick handled; ``n_down[k]`` radio messages went to robot k."""
 
@@ -293,4 +307,5 @@ class Codec:
             return False
         if isinstance(msg, SupervisorDone) and len(msg.n_down) != self.robots:
             return False
-        return not (isinstance(msg, TickStart) and any(r >= self.robots for r in msg.live))
+        return not (isinstance(msg, TickStart | Resync)
+                    and any(r >= self.robots for r in msg.live))

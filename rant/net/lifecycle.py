@@ -14,6 +14,10 @@ from rant.core.config import Config
 DEFAULT_RUN_ID = "default"
 
 
+class WorldGoneError(RuntimeError):
+    """The world's liveliness token vanished: there is no clock any more."""
+
+
 def install_signal_handlers() -> None:
     """Turn SIGTERM (and SIGINT) into KeyboardInterrupt in the main thread."""
 

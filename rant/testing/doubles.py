@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -106,6 +107,9 @@ class EchoMind:
             self.seq += 1
         return Out(3.0 + 0.1 * self.robot, 3.0, out)
 
+    def save(self, out_dir: Path) -> None:
+        """A double writes no outputs."""
+
 
 @dataclass
 class EchoJudge:
@@ -130,4 +134,13 @@ class EchoJudge:
         return replies
 
     def end_tick(self, tick: int) -> None:
-        pass
+        """Nothing to close at the end of a tick."""
+
+    def save(self, run_dir: Path) -> None:
+        """A double writes no outputs."""
+
+    def maps_state(self) -> dict[str, np.ndarray]:
+        """Empty maps: the double keeps none."""
+        n = self.cfg.supervisor.grid_cells
+        return {"P": np.zeros((n, n)), "V": np.zeros((n, n), bool),
+                "B": np.zeros((n, n), bool), "C": np.zeros((n, n), np.int64)}

@@ -1,0 +1,29 @@
+"""Wall time of each phase of every world tick, for the benchmarks (never for control)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class TickTiming:
+    """Phase durations of every tick: sense, publish, barrier, step."""
+
+    PHASES = ("sense", "publish", "barrier", "step")
+
+    def __init__(self) -> None:
+        self.samples: dict[str, list[float]] = {p: [] for p in self.PHASES}
+
+    def add(self, **phases: float) -> None:
+        """Record one tick's phase durations (seconds)."""
+        for name, value in phases.items():
+            self.samples[name].append(value)
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """Median, p99 and mean of each phase in milliseconds."""
+        out = {}
+        for name, vals in self.samples.items():
+            if vals:
+                a = np.asarray(vals) * 1e3
+                out[name] = {"median_ms": float(np.median(a)), "p99_ms":
+                             float(np.percentile(a, 99)), "mean_ms": float(a.mean())}
+        return out

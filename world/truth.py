@@ -1,0 +1,50 @@
+"""The world's record of true poses: kept per tick, journaled, published, saved.
+
+Truth goes to the evaluator and the recorder only (``truth/all``), never to agents. The
+journal (world.journal) makes a killed world's trajectories recoverable.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rant.core.config import Config
+from rant.core.messages import Truth
+from rant.net.radio import put
+from rant.net.transport import Node
+from world.journal import JOURNAL, TruthJournal, write_npz
+
+
+class TruthRecorder:
+    """True poses of every robot at every tick (NaN while a robot is not in the run)."""
+
+    def __init__(self, cfg: Config, node: Node, key: str, total_ticks: int) -> None:
+        self.period = cfg.world.truth_period_ticks
+        self.poses = np.full((3, cfg.run.robots, total_ticks), np.nan)
+        self.pub = node.publisher(key)
+        self.journal: TruthJournal | None = None
+
+    def open_journal(self, out: Path, robots: int) -> None:
+        """Journal every tick to ``out`` so a crash loses nothing."""
+        self.journal = TruthJournal(out / JOURNAL, robots)
+
+    def record(self, tick: int, live: list[int], poses: list[tuple[float, float, float]]) -> None:
+        """Keep, journal and (every ``truth_period_ticks``) publish the live robots' poses."""
+        for r, pose in zip(live, poses, strict=True):
+            self.poses[:, r, tick] = pose
+        if self.journal is not None:
+            self.journal.append(tick, self.poses[:, :, tick])
+        if tick % self.period == 0:
+            put(self.pub, "", Truth(tick=tick, robots=live, x=[p[0] for p in poses],
+                                    y=[p[1] for p in poses], theta=[p[2] for p in poses]))
+
+    def save(self, out: Path, ticks: int) -> None:
+        """Write ``trajectories_true.npz`` for the ticks run and drop the journal."""
+        p = self.poses
+        write_npz(out, {"ticks": np.arange(ticks), "x": p[0, :, :ticks],
+                        "y": p[1, :, :ticks], "theta": p[2, :, :ticks]})
+        if self.journal is not None:
+            self.journal.close()
+            self.journal.path.unlink(missing_ok=True)
