@@ -18,7 +18,8 @@ from agent.belief import BeliefGrid
 from agent.fsm import Command, Fsm, Sample, Weather
 from agent.ir import arc_index, ir_arcs, layout_bearings
 from agent.localisation import make_localiser, wheel_motion
-from agent.pf import Pose, wrap_angle
+from agent.pf import Pose
+from rant.core.angles import wrap_angle
 from rant.core.config import Config
 from rant.core.messages import (
     Block,

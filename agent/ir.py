@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agent.fsm import IrArcs
+from rant.core.angles import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -29,7 +30,7 @@ class ArcIndex:
 def arc_index(bearings: NDArray[np.float64], front_arc_rad: float,
               side_arc_rad: float) -> ArcIndex:
     """Which sensors form each arc, from their bearings (CCW from forward, rad)."""
-    b = (np.asarray(bearings, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+    b = wrap_angle(np.asarray(bearings, dtype=float))
     a = np.abs(b)
     front = a <= front_arc_rad
     side = (a > front_arc_rad) & (a <= side_arc_rad)

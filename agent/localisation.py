@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from agent.pf import ParticleFilter, Pose, wrap_angle
+from agent.pf import ParticleFilter, Pose
+from rant.core.angles import wrap_angle
 from rant.core.config import Config
 from rant.core.messages import Sensors
 

@@ -16,12 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agent.resample import systematic_resample
+from rant.core.angles import wrap_angle
 from rant.core.config import PFSection
-
-
-def wrap_angle(a: NDArray[np.float64] | float) -> NDArray[np.float64] | float:
-    """Angle(s) wrapped into [-pi, pi), so differences of headings compare correctly."""
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)

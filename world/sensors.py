@@ -143,11 +143,6 @@ def ir_readings(dist: np.ndarray, layout: IRLayout, s: SensorSection,
     return np.minimum(np.maximum(val, 0.0), s.ir_max_value)
 
 
-def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Angle(s) wrapped to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def gps_readings(x: np.ndarray, y: np.ndarray, s: SensorSection, rng: np.random.Generator,
                  dropout_rng: np.random.Generator) -> list[tuple[float, float] | None]:
     """Position plus N(0, gps_sigma^2) per axis; None where the fix drops out."""

@@ -16,6 +16,7 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
+from rant.core.angles import wrap_angle
 from rant.core.config import Config
 from rant.core.rng import stream
 from world.arena import Obstacle, add_static_shapes, place_obstacles, spawn_poses
@@ -26,13 +27,10 @@ from world.sensors import (
     cast_reference,
     gps_readings,
     ir_readings,
-    wrap_angle,
 )
 from world.terrain import TerrainField
 
 HALF_PI = 0.5 * math.pi
-PI = math.pi
-TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,11 +161,10 @@ class WorldSim:
         x, y, phi = self._x, self._y, self._phi
         enc = self.drive.take_encoders().tolist()
         # Compass: heading (paper convention) plus N(0, compass_sigma^2), wrapped to
-        # [-pi, pi) as wrap_angle does, per robot in Python floats (Python's float % is
-        # numpy's remainder): fewer numpy calls for a handful of robots.
+        # [-pi, pi), per robot in Python floats: fewer numpy calls for a handful of robots.
         sigma = s.compass_sigma_rad
         noise = self._rng_compass.standard_normal(self.n_robots).tolist()
-        compass = [((HALF_PI - p) + sigma * z + PI) % TWO_PI - PI
+        compass = [wrap_angle((HALF_PI - p) + sigma * z)
                    for p, z in zip(self._angles, noise, strict=True)]
         if tick % self.gps_every == 0:
             gps = gps_readings(x, y, s, self._rng_gps, self._rng_dropout)
