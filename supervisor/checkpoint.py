@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rant.core.files import write_atomic
+
 SNAPSHOT = "supervisor_checkpoint.pkl"
 JOURNAL = "supervisor_journal.bin"
 
@@ -57,10 +59,7 @@ class Journal:
 
 def save_snapshot(run_dir: Path, state: dict[str, Any]) -> None:
     """Pickle ``state`` atomically (tmp + rename)."""
-    tmp = run_dir / (SNAPSHOT + ".tmp")
-    with open(tmp, "wb") as fh:
-        pickle.dump(state, fh, protocol=pickle.HIGHEST_PROTOCOL)
-    tmp.replace(run_dir / SNAPSHOT)
+    write_atomic(run_dir / SNAPSHOT, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def recover(run_dir: Path) -> Recovered:

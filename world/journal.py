@@ -8,10 +8,13 @@ of every robot; NaN for a robot not in the run).
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
 import numpy as np
+
+from rant.core.files import write_atomic
 
 JOURNAL = "trajectories_true.journal"
 NPZ = "trajectories_true.npz"
@@ -52,10 +55,9 @@ def read(path: Path) -> dict[str, np.ndarray]:
 
 def write_npz(run_dir: Path, arrays: dict[str, np.ndarray]) -> Path:
     """Write ``trajectories_true.npz`` atomically."""
-    tmp = run_dir / (NPZ + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(run_dir / NPZ)
-    return run_dir / NPZ
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub: **kwds: ArrayLike
+    return write_atomic(run_dir / NPZ, buf.getvalue())
 
 
 def recover(run_dir: Path) -> bool:

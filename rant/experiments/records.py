@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from rant.core.files import write_atomic
 from rant.experiments.definitions import RunSpec
 
 FIRST = ("experiment", "condition", "value", "seed", "status", "error", "run_dir",
@@ -59,14 +61,12 @@ def write_csv(records: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Write ``records`` as one CSV row each (missing values empty)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     cols = columns(records)
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=cols, restval="")
-        writer.writeheader()
-        for r in records:
-            writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    tmp.replace(path)
-    return path
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=cols, restval="")
+    writer.writeheader()
+    for r in records:
+        writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
+    return write_atomic(path, text.getvalue())
 
 
 def _parse(text: str) -> Any:

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from rant.core.config import load_config
+from rant.core.files import write_json_atomic
 
 DEFAULT_RUN_FN = "rant.analysis.mission:run_mission"
 
@@ -45,10 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     job = json.loads(Path(args[0]).read_text(encoding="utf-8"))
     cfg = load_config(job.get("config") or None, job["overrides"])
     results = resolve(job.get("run_fn") or DEFAULT_RUN_FN)(cfg, quiet=True)
-    out = Path(job["result"])
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(results), encoding="utf-8")
-    tmp.replace(out)
+    write_json_atomic(Path(job["result"]), results, indent=None, sort_keys=False)
     return 0
 
 

@@ -20,12 +20,12 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from rant.core.config import Config, override
+from rant.core.files import write_json_atomic
 from rant.launch.results import (
     Evaluator,
     assemble_results,
     print_summary,
     runtime_facts,
-    write_json_atomic,
 )
 from rant.net.topology import Topology
 from rant.net.transport import free_tcp_endpoint
@@ -274,8 +274,8 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error,
                                evaluate=evaluate)
     results["supervisor_restarts"] = mission.supervisor_restarts
-    write_json_atomic(out / "results.json", results)
-    write_json_atomic(out / "runtime.json", runtime_facts(out))
+    write_json_atomic(out / "results.json", results, allow_nan=False)  # NaN cleaned to null
+    write_json_atomic(out / "runtime.json", runtime_facts(out), allow_nan=False)
     if error is not None:
         raise LaunchError(error)
     if not quiet:

@@ -8,7 +8,6 @@ link (world <-> its agent) and the clock never go through here: they are never l
 from __future__ import annotations
 
 import hashlib
-import json
 import resource
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
+from rant.core.files import write_json_atomic
 from rant.core.messages import encode
 from rant.net.lifecycle import loop_cpu_s, process_cpu_s
 
@@ -106,7 +106,4 @@ def write_stats(path: Path, data: dict[str, object]) -> None:
     CPU time and peak RSS are added under ``resources``.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps({**data, "resources": resource_usage()}, indent=1,
-                              sort_keys=True))
-    tmp.replace(path)
+    write_json_atomic(path, {**data, "resources": resource_usage()})
