@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import types
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from rant.analysis.mission import run_mission
 from rant.core.config import override
 from rant.launch.launcher import LaunchError, resolve
 from rant.net.flags import load_or_exit
+from rant.net.lifecycle import install_signal_handlers
 from rant.net.topology import Topology
 
 
@@ -78,14 +78,6 @@ def overrides_from(args: argparse.Namespace) -> list[str]:
     return [*out, *args.set]
 
 
-
-def _interrupt_on_sigterm() -> None:
-    def handler(signum: int, frame: types.FrameType | None) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    signal.signal(signal.SIGTERM, handler)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry of ``launch.py``."""
     parser = build_parser()
@@ -105,7 +97,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError as exc:
             parser.error(str(exc))
     cfg = resolve(load_or_exit(args.config, overrides_from(args), parser.prog), args.radio_loss)
-    _interrupt_on_sigterm()
+    install_signal_handlers((signal.SIGTERM,))  # SIGTERM stops the mission as Ctrl-C does
     try:
         results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
                               world_listen=args.listen, connect=args.connect)

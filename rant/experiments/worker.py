@@ -12,12 +12,12 @@ import importlib
 import json
 import signal
 import sys
-import types
 from pathlib import Path
 from typing import Any
 
 from rant.core.config import load_config
 from rant.core.files import write_json_atomic
+from rant.net.lifecycle import install_signal_handlers
 
 DEFAULT_RUN_FN = "rant.analysis.mission:run_mission"
 
@@ -30,19 +30,11 @@ def resolve(spec: str) -> Any:
     return getattr(importlib.import_module(module), attr)
 
 
-def _interrupt_on_sigterm() -> None:
-    """SIGTERM (the runner's timeout) becomes Ctrl-C, so the mission stops its children."""
-
-    def handler(signum: int, frame: types.FrameType | None) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    signal.signal(signal.SIGTERM, handler)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the job described by the JSON file ``argv[0]``; 0 on success."""
     args = sys.argv[1:] if argv is None else argv
-    _interrupt_on_sigterm()
+    # SIGTERM (the runner's timeout) becomes Ctrl-C, so the mission stops its children.
+    install_signal_handlers((signal.SIGTERM,))
     job = json.loads(Path(args[0]).read_text(encoding="utf-8"))
     cfg = load_config(job.get("config") or None, job["overrides"])
     results = resolve(job.get("run_fn") or DEFAULT_RUN_FN)(cfg, quiet=True)

@@ -1,5 +1,5 @@
 """Process lifecycle: SIGTERM behaves like Ctrl-C so every process writes its outputs; the
-tick loop's start (heap frozen, CPU marked)."""
+tick loop's start (heap frozen, CPU marked); the error of a process that lost its clock."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import gc
 import resource
 import signal
 import types
+from collections.abc import Iterable
 from pathlib import Path
 
 from rant.core.config import Config
@@ -14,14 +15,24 @@ from rant.core.config import Config
 DEFAULT_RUN_ID = "default"
 
 
-def install_signal_handlers() -> None:
-    """Turn SIGTERM (and SIGINT) into KeyboardInterrupt in the main thread."""
+class WorldGoneError(RuntimeError):
+    """The world's liveliness token vanished: there is no clock any more."""
+
+
+def install_signal_handlers(
+        signals: Iterable[signal.Signals] = (signal.SIGTERM, signal.SIGINT)) -> None:
+    """Turn ``signals`` (SIGTERM and SIGINT) into KeyboardInterrupt in the main thread.
+
+    Every process and command that must stop cleanly on a signal uses this one handler.
+    Commands that pass only SIGTERM leave SIGINT to Python's own handler, which also
+    raises KeyboardInterrupt but stays off when the shell started them with SIGINT ignored.
+    """
 
     def handler(signum: int, frame: types.FrameType | None) -> None:
         raise KeyboardInterrupt(f"signal {signum}")
 
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+    for sig in signals:
+        signal.signal(sig, handler)
 
 
 def run_id(cfg: Config) -> str:
