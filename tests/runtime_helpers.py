@@ -31,7 +31,7 @@ class Observer:
         cfg = load_config()
         self.node = Node(make_config(cfg.transport, [self.endpoint], []))
         self.node.subscribe(self.keys.progress(), "progress")
-        self.node.watch_alive(f"{self.keys.root}/alive/**")
+        self.node.watch_alive(self.keys.alive_any())
         self.tick = -1
         self.alive: set[str] = set()
 
@@ -43,9 +43,8 @@ class Observer:
             msg = self.codec.decode(Progress, item.payload)
             if isinstance(msg, Progress):
                 self.tick = max(self.tick, msg.tick)
-        elif item.topic == "alive":
-            name = "/".join(item.key.split("/")[-2:])
-            (self.alive.add if item.alive else self.alive.discard)(name)
+        elif item.topic == "alive" and (token := self.keys.parse_alive(item.key)):
+            (self.alive.add if item.alive else self.alive.discard)("/".join(token))
 
     def wait_alive(self, name: str, alive: bool, timeout: float) -> None:
         """Block until liveliness token ``role/id`` (e.g. ``agent/1``) is (not) alive."""

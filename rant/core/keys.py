@@ -84,6 +84,24 @@ class Keys:
         """Liveliness token of a process."""
         return f"{self.root}/alive/{role}/{ident}"
 
+    def alive_any(self) -> str:
+        """Every liveliness token of the run (a key expression to watch)."""
+        return f"{self.root}/alive/**"
+
+    def parse_alive(self, key: str) -> tuple[str, str] | None:
+        """``(role, ident)`` of a token key made by :meth:`alive`, or None for any other key.
+
+        ``ident`` stays text (``"3"``, ``"0"``): callers that want a robot id check
+        ``ident.isdigit()`` first.
+        """
+        prefix = f"{self.root}/alive/"
+        if not key.startswith(prefix):
+            return None
+        role, sep, ident = key[len(prefix):].partition("/")
+        if not role or not sep or not ident or "/" in ident:
+            return None
+        return role, ident
+
     def robot_of(self, key: str) -> int | None:
         """The robot id in the last chunk of ``key``, or None if it is not an integer."""
         last = key.rsplit("/", 1)[-1]
