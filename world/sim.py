@@ -10,7 +10,6 @@ Headings in and out follow the paper (theta from +y towards +x); pymunk's angle 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pymunk
@@ -18,6 +17,7 @@ from pymunk._chipmunk_cffi import lib as _cp
 
 from rant.core.angles import wrap_angle
 from rant.core.config import Config
+from rant.core.readings import SensorReading
 from rant.core.rng import stream
 from world.arena import Obstacle, add_static_shapes, place_obstacles, spawn_poses
 from world.body import DiffDrive, make_robot
@@ -31,17 +31,6 @@ from world.sensors import (
 from world.terrain import TerrainField
 
 HALF_PI = 0.5 * math.pi
-
-
-@dataclass(frozen=True, slots=True)
-class SensorReading:
-    """One robot's sensors at one tick: encoders (rad since last sense), compass, GPS, IR."""
-
-    enc_l: float
-    enc_r: float
-    compass: float
-    gps: tuple[float, float] | None
-    ir: np.ndarray
 
 
 class WorldSim:

@@ -15,16 +15,8 @@ import numpy as np
 
 from rant.core.config import Config
 from rant.core.messages import SampleRequest, SampleResponse, Sensors, Telemetry
+from rant.core.readings import SensorReading
 from rant.core.rng import stream
-
-
-@dataclass
-class Reading:
-    enc_l: float
-    enc_r: float
-    compass: float
-    gps: tuple[float, float] | None
-    ir: np.ndarray
 
 
 class KinematicSim:
@@ -61,11 +53,11 @@ class KinematicSim:
         self.pose[:, 1] += v * dt * np.cos(self.pose[:, 2])
         np.clip(self.pose[:, :2], -4.8, 4.8, out=self.pose[:, :2])
 
-    def sense(self, tick: int) -> list[Reading]:
+    def sense(self, tick: int) -> list[SensorReading]:
         dt = self.cfg.clock.period_s
-        return [Reading(float(self.wheels[i, 0] * dt), float(self.wheels[i, 1] * dt),
-                        float(self.pose[i, 2] + self.rng.normal(0, 0.05)),
-                        (float(self.pose[i, 0]), float(self.pose[i, 1])), np.zeros(16))
+        return [SensorReading(float(self.wheels[i, 0] * dt), float(self.wheels[i, 1] * dt),
+                              float(self.pose[i, 2] + self.rng.normal(0, 0.05)),
+                              (float(self.pose[i, 0]), float(self.pose[i, 1])), np.zeros(16))
                 for i in range(self.n)]
 
     def true_pose(self, robot: int) -> tuple[float, float, float]:
