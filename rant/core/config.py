@@ -51,15 +51,24 @@ class ClockSection:
     startup_timeout_s: float
     message_timeout_s: float
     hello_period_s: float
+    rejoin_hello_period_s: float
+    ready_repeat_s: float
+    progress_period_s: float
+    poll_s: float
+    world_poll_s: float
+    launcher_poll_s: float
+    progress_line_s: float
 
 
 @dataclass(frozen=True)
 class TransportSection:
     mode: Literal["peer", "client"]
-    listen: str
-    connect: str
     zenoh_config: str
     lease_ms: int
+    keep_alives_per_lease: int
+    connect_retry_first_ms: int
+    connect_retry_max_ms: int
+    connect_retry_factor: float
 
 
 @dataclass(frozen=True)
@@ -68,6 +77,9 @@ class FaultsSection:
     supervisor_restart_timeout_s: float
     supervisor_restarts: int
     reconnect_timeout_s: float
+    stop_grace_s: float
+    kill_grace_s: float
+    stop_linger_s: float
 
 
 @dataclass(frozen=True)
@@ -475,6 +487,21 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
         fail("clock.period_s", "must be positive")
     if cfg.clock.realtime_factor <= 0:
         fail("clock.realtime_factor", "must be positive")
+    for key in ("rejoin_hello_period_s", "ready_repeat_s", "progress_period_s", "poll_s",
+                "world_poll_s", "launcher_poll_s", "progress_line_s"):
+        if getattr(cfg.clock, key) <= 0:
+            fail(f"clock.{key}", "must be positive")
+    for key in ("stop_grace_s", "kill_grace_s", "stop_linger_s"):
+        if getattr(cfg.faults, key) < 0:
+            fail(f"faults.{key}", "must not be negative")
+    t = cfg.transport
+    for key in ("lease_ms", "keep_alives_per_lease", "connect_retry_first_ms"):
+        if getattr(t, key) < 1:
+            fail(f"transport.{key}", "must be at least 1")
+    if t.connect_retry_max_ms < t.connect_retry_first_ms:
+        fail("transport.connect_retry_max_ms", "must be at least connect_retry_first_ms")
+    if t.connect_retry_factor < 1.0:
+        fail("transport.connect_retry_factor", "must be at least 1")
     for name in ("clear", "fog", "rain"):
         w = cfg.weather.get(name)
         if not 0.0 <= w.radio_loss < 1.0:

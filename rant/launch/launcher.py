@@ -30,8 +30,6 @@ from rant.launch.results import (
 from rant.net.topology import Topology
 from rant.net.transport import free_tcp_endpoint
 
-STOP_GRACE_S = 15.0  # s (wall): how long children get to write outputs after STOP
-
 
 class LaunchError(RuntimeError):
     """A child process failed to start or the run could not be set up."""
@@ -101,8 +99,13 @@ class Mission:
         """The child called ``name``."""
         return next((c for c in self.children if c.name == name), None)
 
-    def stop_all(self, grace: float = STOP_GRACE_S) -> None:
-        """World first (it announces STOP), then every group; kill what is left."""
+    def stop_all(self) -> None:
+        """World first (it announces STOP), then every group; kill what is left.
+
+        Children get ``faults.stop_grace_s`` to write their outputs, then a SIGTERM of
+        their group and ``faults.kill_grace_s`` more before SIGKILL.
+        """
+        grace, kill_grace = self.cfg.faults.stop_grace_s, self.cfg.faults.kill_grace_s
         world = self.get("world")
         if world is not None and world.alive():
             world.signal_group(signal.SIGTERM)
@@ -121,7 +124,7 @@ class Mission:
                 c.signal_group(signal.SIGTERM)
         for c in self.children:
             try:
-                c.proc.wait(timeout=3.0)
+                c.proc.wait(timeout=kill_grace)
             except subprocess.TimeoutExpired:
                 c.signal_group(signal.SIGKILL)
                 c.proc.wait()
@@ -132,9 +135,11 @@ class Mission:
 class Progress:
     """A progress line on stderr: in place on a terminal, every few seconds otherwise."""
 
-    def __init__(self, stream: TextIO, quiet: bool) -> None:
+    def __init__(self, stream: TextIO, quiet: bool, period_s: float) -> None:
+        """``period_s``: wall seconds between lines when ``stream`` is not a terminal."""
         self.stream = stream
         self.quiet = quiet
+        self.period_s = period_s
         self.tty = stream.isatty()
         self.last = 0.0
         self.t0 = time.monotonic()
@@ -144,7 +149,7 @@ class Progress:
         if self.quiet:
             return
         now = time.monotonic()
-        if not self.tty and now - self.last < 5.0:
+        if not self.tty and now - self.last < self.period_s:
             return
         self.last = now
         wall = now - self.t0
@@ -180,7 +185,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
         started = False
         restarts = 0
         while world.alive():
-            item = node.next(0.2)
+            item = node.next(cfg.clock.launcher_poll_s)
             if item is not None:
                 msg = codec.decode(ProgressMsg, item.payload)
                 if isinstance(msg, ProgressMsg):
@@ -237,7 +242,7 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     t0 = time.monotonic()
     interrupted = False
     error: str | None = None
-    progress = Progress(stream, quiet)
+    progress = Progress(stream, quiet, cfg.clock.progress_line_s)
     try:
         mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
         mission.supervisor_flags = ["--listen", topo.supervisor, "--connect", topo.world_local,

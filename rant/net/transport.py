@@ -61,7 +61,7 @@ def make_config(transport: TransportSection, listen: Sequence[str] = (),
     # duplicate fired a liveliness DELETE for a process that was still alive.
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("transport/link/tx/lease", str(transport.lease_ms))
-    conf.insert_json5("transport/link/tx/keep_alive", "4")
+    conf.insert_json5("transport/link/tx/keep_alive", str(transport.keep_alives_per_lease))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     elif not path:
@@ -69,9 +69,11 @@ def make_config(transport: TransportSection, listen: Sequence[str] = (),
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
         # Processes start together, so a peer often dials before the world listens: retry
-        # quickly (Zenoh's default first retry is after 1 s, doubling up to 4 s).
+        # quickly ([transport] connect_retry_*; Zenoh's defaults are 1 s doubling to 4 s).
         conf.insert_json5("connect/retry", json.dumps(
-            {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}))
+            {"period_init_ms": transport.connect_retry_first_ms,
+             "period_max_ms": transport.connect_retry_max_ms,
+             "period_increase_factor": transport.connect_retry_factor}))
     return conf
 
 
