@@ -8,6 +8,7 @@ run); the controller does not read it.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,6 +58,8 @@ class BeliefGrid:
     def save(self, path: Path, **extra: np.ndarray) -> None:
         """Write counts, means, window origin and cell size (plus ``extra`` arrays) to .npz."""
         origin = np.array(self.origin if self.origin is not None else (np.nan, np.nan))
-        np.savez_compressed(path, counts=self.counts, means=self.means, origin_m=origin,
-                            cell_m=np.array(self.cell_m), outside=np.array(self.outside),
-                            **extra)
+        # One dict typed Any: numpy's stub would match ``**extra`` against ``allow_pickle``.
+        arrays: dict[str, Any] = {"counts": self.counts, "means": self.means,
+                                  "origin_m": origin, "cell_m": np.array(self.cell_m),
+                                  "outside": np.array(self.outside), **extra}
+        np.savez_compressed(path, **arrays)

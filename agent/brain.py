@@ -25,6 +25,7 @@ from rant.core.messages import (
     Block,
     Bullseye,
     EnvState,
+    Mode,
     SampleRequest,
     SampleResponse,
     Sensors,
@@ -44,7 +45,7 @@ class BrainOutput:
     left: float
     right: float
     radio_out: list[RadioOut] = field(default_factory=list)
-    mode: str = "EXPLORE"
+    mode: Mode = "EXPLORE"
 
 
 class Brain:
@@ -178,7 +179,7 @@ class Brain:
         self.wheels = self._wheels(cmd)
         return BrainOutput(self.wheels[0], self.wheels[1], out, cmd.mode)
 
-    def _telemetry(self, tick: int, pose: Pose, mode: str) -> Telemetry:
+    def _telemetry(self, tick: int, pose: Pose, mode: Mode) -> Telemetry:
         """Pose estimate, mode, N_eff and a particle subsample for the supervisor."""
         k = self.cfg.agent.telemetry_particles
         return Telemetry(robot=self.robot, tick=tick, seq=self._next_seq(), x=pose.x, y=pose.y,

@@ -11,13 +11,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Final
 
 import numpy as np
 
 from agent.pf import Pose
 from rant.core.config import FSMSection
+from rant.core.messages import Mode
 
-EXPLORE, BLOB, RECOVER, UNSTUCK = "EXPLORE", "BLOB", "RECOVER", "UNSTUCK"
+EXPLORE: Final = "EXPLORE"
+BLOB: Final = "BLOB"
+RECOVER: Final = "RECOVER"
+UNSTUCK: Final = "UNSTUCK"
 
 
 @dataclass(frozen=True)
@@ -60,7 +65,7 @@ class Command:
 
     v: float
     w: float
-    mode: str
+    mode: Mode
     bullseye: tuple[float, float] | None = None
 
 
@@ -123,7 +128,7 @@ class _Unstuck:
     until_reverse_s: float
     until_s: float
     direction: float
-    resume: str
+    resume: Mode
 
 
 @dataclass
@@ -135,7 +140,7 @@ class Fsm:
     arena_half_m: float
     band_radius_m: float
     coordination: bool = True
-    mode: str = EXPLORE
+    mode: Mode = EXPLORE
     forbidden: list[Disc] = field(default_factory=list)
     blocked: list[Disc] = field(default_factory=list)
     bullseyes: list[tuple[float, float]] = field(default_factory=list)

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from agent.fsm import IrArcs
 from rant.core.angles import wrap_angle
+from rant.core.config import SensorSection
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,7 @@ def ir_arcs(readings: list[float] | NDArray[np.float64], max_value: float,
                   _arc(v, index.left), _arc(v, index.right))
 
 
-def layout_bearings(sensors_cfg: object) -> NDArray[np.float64]:
+def layout_bearings(sensors_cfg: SensorSection) -> NDArray[np.float64]:
     """Sensor bearings from the body spec's ``ir_layout`` rows (fwd, left, bearing)."""
-    rows = np.asarray(sensors_cfg.ir_layout, dtype=float)  # type: ignore[attr-defined]
+    rows = np.asarray(sensors_cfg.ir_layout, dtype=np.float64)
     return rows[:, 2]

@@ -56,7 +56,7 @@ def read(path: Path) -> dict[str, np.ndarray]:
 def write_npz(run_dir: Path, arrays: dict[str, np.ndarray]) -> Path:
     """Write ``trajectories_true.npz`` atomically."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub: **kwds: ArrayLike
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # stub: ** may hit allow_pickle
     return write_atomic(run_dir / NPZ, buf.getvalue())
 
 

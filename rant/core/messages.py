@@ -29,16 +29,21 @@ Text = Annotated[str, Meta(max_length=64)]
 Reading = Annotated[float, Meta(ge=0.0, le=1e5)]  # IR counts
 
 IR_SENSORS = 16
+Mode = Literal["EXPLORE", "BLOB", "RECOVER", "UNSTUCK", "IDLE"]  # a robot's FSM mode
 
 
 class _Msg(msgspec.Struct, frozen=True, forbid_unknown_fields=True, tag_field="type"):
-    """Base of every message: frozen, strict, tagged."""
+    """Base of every message: frozen, strict, tagged.
+
+    Subclasses inherit ``frozen`` at run time but say ``frozen=True`` again for the type
+    checker: PEP 681's dataclass_transform does not pass it down (msgspec issue 657).
+    """
 
 
 # ------------------------------------------------------------------ body link (lossless)
 
 
-class Sensors(_Msg, tag="SENSORS"):
+class Sensors(_Msg, tag="SENSORS", frozen=True):
     """World -> its agent, once per tick: what the robot's own sensors read at ``tick``.
 
     ``n_down`` is how many radio-down messages the supervisor published to this robot in
@@ -57,7 +62,7 @@ class Sensors(_Msg, tag="SENSORS"):
     truth: Annotated[list[Angle], Meta(min_length=3, max_length=3)] | None = None
 
 
-class WheelCmd(_Msg, tag="WHEEL_CMD"):
+class WheelCmd(_Msg, tag="WHEEL_CMD", frozen=True):
     """Agent -> world and supervisor: wheel speeds (rad/s) for ``tick``; ends the agent's tick.
 
     It doubles as the agent's "done" for the clock: ``n_up`` is how many radio messages the
@@ -75,14 +80,14 @@ class WheelCmd(_Msg, tag="WHEEL_CMD"):
 # ---------------------------------------------------------------- clock (lossless)
 
 
-class Hello(_Msg, tag="HELLO"):
+class Hello(_Msg, tag="HELLO", frozen=True):
     """World or supervisor -> all, repeated until everyone is ready (join handshake)."""
 
     role: Literal["world", "supervisor"]
     robots: Count
 
 
-class Ready(_Msg, tag="READY"):
+class Ready(_Msg, tag="READY", frozen=True):
     """Any process -> world/supervisor: my subscriptions are up and I have heard hellos."""
 
     role: Literal["agent", "supervisor"]
@@ -92,14 +97,14 @@ class Ready(_Msg, tag="READY"):
     host: Annotated[int, Meta(ge=-1, le=100_000)] = -1
 
 
-class TickStart(_Msg, tag="TICK"):
+class TickStart(_Msg, tag="TICK", frozen=True):
     """World -> supervisor: tick ``tick`` has begun; ``live`` agents take part in it."""
 
     tick: Tick
     live: Annotated[list[RobotId], Meta(max_length=100_000)]
 
 
-class SupervisorDone(_Msg, tag="SUPERVISOR_DONE"):
+class SupervisorDone(_Msg, tag="SUPERVISOR_DONE", frozen=True):
     """Supervisor -> world: tick handled; ``n_down[k]`` radio messages went to robot k."""
 
     tick: Tick
@@ -108,14 +113,14 @@ class SupervisorDone(_Msg, tag="SUPERVISOR_DONE"):
     hotspots: Count = 0
 
 
-class Stop(_Msg, tag="STOP"):
+class Stop(_Msg, tag="STOP", frozen=True):
     """World -> all: the run ends after ``tick`` for ``reason``; write outputs and exit."""
 
     tick: Tick
     reason: Literal["all_hotspots", "time_limit", "interrupted"]
 
 
-class Progress(_Msg, tag="PROGRESS"):
+class Progress(_Msg, tag="PROGRESS", frozen=True):
     """World -> launcher, a few times a second: how far the run is."""
 
     tick: Tick
@@ -124,7 +129,7 @@ class Progress(_Msg, tag="PROGRESS"):
     hotspots: Count
 
 
-class Truth(_Msg, tag="TRUTH"):
+class Truth(_Msg, tag="TRUTH", frozen=True):
     """World -> evaluator/recorder: true poses of every robot at ``tick`` (never to agents).
 
     One message per tick for the whole team (NaN is not allowed, so a robot not in the run
@@ -141,7 +146,7 @@ class Truth(_Msg, tag="TRUTH"):
 # ------------------------------------------------------------------- radio (lossy)
 
 
-class SampleRequest(_Msg, tag="SAMPLE_REQUEST"):
+class SampleRequest(_Msg, tag="SAMPLE_REQUEST", frozen=True):
     """Robot -> supervisor: sample the richness at my estimated pose (paper II-D)."""
 
     robot: RobotId
@@ -151,7 +156,7 @@ class SampleRequest(_Msg, tag="SAMPLE_REQUEST"):
     y: Coord
 
 
-class Bullseye(_Msg, tag="BULLSEYE"):
+class Bullseye(_Msg, tag="BULLSEYE", frozen=True):
     """Robot -> supervisor: I believe a hotspot centre is at (x, y)."""
 
     robot: RobotId
@@ -161,7 +166,7 @@ class Bullseye(_Msg, tag="BULLSEYE"):
     y: Coord
 
 
-class Telemetry(_Msg, tag="TELEMETRY"):
+class Telemetry(_Msg, tag="TELEMETRY", frozen=True):
     """Robot -> supervisor: pose estimate, FSM mode and a subsample of particles."""
 
     robot: RobotId
@@ -170,12 +175,12 @@ class Telemetry(_Msg, tag="TELEMETRY"):
     x: Coord
     y: Coord
     theta: Angle
-    mode: Literal["EXPLORE", "BLOB", "RECOVER", "UNSTUCK", "IDLE"]
+    mode: Mode
     neff: Annotated[float, Meta(ge=0.0, le=1e6)] = 0.0
     particles: Annotated[list[Coord], Meta(max_length=2000)] = []
 
 
-class SampleResponse(_Msg, tag="SAMPLE_RESPONSE"):
+class SampleResponse(_Msg, tag="SAMPLE_RESPONSE", frozen=True):
     """Supervisor -> robot: noisy R and grad R at the request, plus pheromone cues."""
 
     robot: RobotId
@@ -192,7 +197,7 @@ class SampleResponse(_Msg, tag="SAMPLE_RESPONSE"):
     pgy: Value = 0.0
 
 
-class Block(_Msg, tag="BLOCK"):
+class Block(_Msg, tag="BLOCK", frozen=True):
     """Supervisor -> robot: a confirmed hotspot disc of radius ``r`` is now forbidden."""
 
     robot: RobotId
@@ -202,7 +207,7 @@ class Block(_Msg, tag="BLOCK"):
     r: Annotated[float, Meta(gt=0.0, le=100.0)]
 
 
-class StopAll(_Msg, tag="STOP_ALL"):
+class StopAll(_Msg, tag="STOP_ALL", frozen=True):
     """Supervisor -> robot: the mission is over."""
 
     robot: RobotId
@@ -211,7 +216,7 @@ class StopAll(_Msg, tag="STOP_ALL"):
     hotspots: Count
 
 
-class EnvState(_Msg, tag="ENV"):
+class EnvState(_Msg, tag="ENV", frozen=True):
     """Supervisor -> all: the weather in force and its parameters (paper II-C)."""
 
     weather: Literal["clear", "fog", "rain"]
