@@ -39,6 +39,24 @@ def test_every_default_has_a_comment() -> None:
     ("agent.pf.alpha=1.5", "'agent.pf.alpha' must be in [0, 1]"),
     ("world.arena.rock_radius_m=[1.0]", "must have 2 elements"),
     ("clock.period_s=true", "'clock.period_s' must be a number"),
+    # Endpoints are the launcher's flags, not config: the old keys are gone.
+    ("transport.listen=\"tcp/127.0.0.1:7447\"", "unknown key 'transport.listen'"),
+    ("transport.connect=\"tcp/127.0.0.1:7447\"", "unknown key 'transport.connect'"),
+    # Wall-clock pacing and grace periods.
+    ("clock.rejoin_hello_period_s=0", "'clock.rejoin_hello_period_s' must be positive"),
+    ("clock.ready_repeat_s=-1", "'clock.ready_repeat_s' must be positive"),
+    ("clock.progress_period_s=0", "'clock.progress_period_s' must be positive"),
+    ("clock.poll_s=0", "'clock.poll_s' must be positive"),
+    ("clock.world_poll_s=0", "'clock.world_poll_s' must be positive"),
+    ("clock.launcher_poll_s=0", "'clock.launcher_poll_s' must be positive"),
+    ("clock.progress_line_s=0", "'clock.progress_line_s' must be positive"),
+    ("faults.stop_grace_s=-1", "'faults.stop_grace_s' must not be negative"),
+    ("faults.kill_grace_s=-1", "'faults.kill_grace_s' must not be negative"),
+    ("faults.stop_linger_s=-1", "'faults.stop_linger_s' must not be negative"),
+    ("transport.keep_alives_per_lease=0", "'transport.keep_alives_per_lease' must be at least 1"),
+    ("transport.connect_retry_first_ms=0", "'transport.connect_retry_first_ms' must be at least 1"),
+    ("transport.connect_retry_max_ms=10", "'transport.connect_retry_max_ms' must be at least"),
+    ("transport.connect_retry_factor=0.5", "'transport.connect_retry_factor' must be at least 1"),
 ])
 def test_bad_overrides_are_refused_with_the_key_named(override: str, needle: str) -> None:
     with pytest.raises(ConfigError) as info:
