@@ -16,6 +16,7 @@ from typing import Final
 import numpy as np
 
 from agent.pf import Pose
+from rant.core.angles import wrap_angle
 from rant.core.config import FSMSection
 from rant.core.messages import Mode
 
@@ -84,7 +85,7 @@ def bearing(dx: float, dy: float) -> float:
 
 def angle_diff(a: float, b: float) -> float:
     """a - b wrapped into [-pi, pi)."""
-    return (a - b + math.pi) % (2.0 * math.pi) - math.pi
+    return wrap_angle(a - b)
 
 
 @dataclass
