@@ -18,12 +18,14 @@ from agent.belief import BeliefGrid
 from agent.fsm import Command, Fsm, Sample, Weather
 from agent.ir import arc_index, ir_arcs, layout_bearings
 from agent.localisation import make_localiser, wheel_motion
-from agent.pf import Pose, wrap_angle
+from agent.pf import Pose
+from rant.core.angles import wrap_angle
 from rant.core.config import Config
 from rant.core.messages import (
     Block,
     Bullseye,
     EnvState,
+    Mode,
     SampleRequest,
     SampleResponse,
     Sensors,
@@ -43,7 +45,7 @@ class BrainOutput:
     left: float
     right: float
     radio_out: list[RadioOut] = field(default_factory=list)
-    mode: str = "EXPLORE"
+    mode: Mode = "EXPLORE"
 
 
 class Brain:
@@ -177,7 +179,7 @@ class Brain:
         self.wheels = self._wheels(cmd)
         return BrainOutput(self.wheels[0], self.wheels[1], out, cmd.mode)
 
-    def _telemetry(self, tick: int, pose: Pose, mode: str) -> Telemetry:
+    def _telemetry(self, tick: int, pose: Pose, mode: Mode) -> Telemetry:
         """Pose estimate, mode, N_eff and a particle subsample for the supervisor."""
         k = self.cfg.agent.telemetry_particles
         return Telemetry(robot=self.robot, tick=tick, seq=self._next_seq(), x=pose.x, y=pose.y,

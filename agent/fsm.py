@@ -11,13 +11,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Final
 
 import numpy as np
 
 from agent.pf import Pose
+from rant.core.angles import wrap_angle
 from rant.core.config import FSMSection
+from rant.core.messages import Mode
 
-EXPLORE, BLOB, RECOVER, UNSTUCK = "EXPLORE", "BLOB", "RECOVER", "UNSTUCK"
+EXPLORE: Final = "EXPLORE"
+BLOB: Final = "BLOB"
+RECOVER: Final = "RECOVER"
+UNSTUCK: Final = "UNSTUCK"
 
 
 @dataclass(frozen=True)
@@ -60,7 +66,7 @@ class Command:
 
     v: float
     w: float
-    mode: str
+    mode: Mode
     bullseye: tuple[float, float] | None = None
 
 
@@ -79,7 +85,7 @@ def bearing(dx: float, dy: float) -> float:
 
 def angle_diff(a: float, b: float) -> float:
     """a - b wrapped into [-pi, pi)."""
-    return (a - b + math.pi) % (2.0 * math.pi) - math.pi
+    return wrap_angle(a - b)
 
 
 @dataclass
@@ -123,7 +129,7 @@ class _Unstuck:
     until_reverse_s: float
     until_s: float
     direction: float
-    resume: str
+    resume: Mode
 
 
 @dataclass
@@ -135,7 +141,7 @@ class Fsm:
     arena_half_m: float
     band_radius_m: float
     coordination: bool = True
-    mode: str = EXPLORE
+    mode: Mode = EXPLORE
     forbidden: list[Disc] = field(default_factory=list)
     blocked: list[Disc] = field(default_factory=list)
     bullseyes: list[tuple[float, float]] = field(default_factory=list)

@@ -14,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agent.fsm import IrArcs
+from rant.core.angles import wrap_angle
+from rant.core.config import SensorSection
 
 
 @dataclass(frozen=True)
@@ -29,7 +31,7 @@ class ArcIndex:
 def arc_index(bearings: NDArray[np.float64], front_arc_rad: float,
               side_arc_rad: float) -> ArcIndex:
     """Which sensors form each arc, from their bearings (CCW from forward, rad)."""
-    b = (np.asarray(bearings, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+    b = wrap_angle(np.asarray(bearings, dtype=float))
     a = np.abs(b)
     front = a <= front_arc_rad
     side = (a > front_arc_rad) & (a <= side_arc_rad)
@@ -52,7 +54,7 @@ def ir_arcs(readings: list[float] | NDArray[np.float64], max_value: float,
                   _arc(v, index.left), _arc(v, index.right))
 
 
-def layout_bearings(sensors_cfg: object) -> NDArray[np.float64]:
+def layout_bearings(sensors_cfg: SensorSection) -> NDArray[np.float64]:
     """Sensor bearings from the body spec's ``ir_layout`` rows (fwd, left, bearing)."""
-    rows = np.asarray(sensors_cfg.ir_layout, dtype=float)  # type: ignore[attr-defined]
+    rows = np.asarray(sensors_cfg.ir_layout, dtype=np.float64)
     return rows[:, 2]

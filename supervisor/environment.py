@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import msgspec
 
 from rant.core.config import Config
+from rant.core.files import write_json_atomic
 from rant.core.messages import EnvState
 
 
@@ -22,7 +22,4 @@ def env_state(cfg: Config) -> EnvState:
 
 def write_environment_state(cfg: Config, out: Path) -> None:
     """``environment_state.json`` in the run folder, written atomically."""
-    data = msgspec.to_builtins(env_state(cfg))
-    tmp = out / "environment_state.json.tmp"
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
-    tmp.replace(out / "environment_state.json")
+    write_json_atomic(out / "environment_state.json", msgspec.to_builtins(env_state(cfg)))

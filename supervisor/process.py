@@ -59,7 +59,9 @@ class SupervisorProcess:
         self.timeline = MapTimeline(cfg, node, k)
         self.phase, self.tick, self.ticks_done, self.judge_s = HELLO, 0, 0, 0.0
         self.stop: Stop | None = None
-        self.world_alive, self.resumed, self.radio_wait = True, None, None
+        self.world_alive = True
+        self.resumed: dict[str, int] | None = None
+        self.radio_wait: Deadline | None = None
         self.checkpoint_every = max(1, round(cfg.faults.checkpoint_period_s / cfg.clock.period_s))
         self.handshake = Handshake(cfg, node, k, self.env)
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
@@ -68,7 +70,7 @@ class SupervisorProcess:
                            (k.host_cmd("*"), "hostdone"), (k.radio_up("*"), "up"),
                            (k.stop(), "stop")):
             node.subscribe(key, topic)  # an agent's wheel command ends its tick
-        node.watch_alive(k.alive_all())
+        node.watch_alive(k.alive_any())
         node.subscribe(k.hello("world"), "hello")
         node.declare_alive(k.alive("supervisor"))
 

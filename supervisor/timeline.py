@@ -61,7 +61,7 @@ class MapTimeline:
                 v.pop()
         if not self.ticks or self.ticks[-1] != tick:
             self._take(tick, judge)
-        arrays = {k: np.stack(v) for k, v in self.maps.items()}
+        arrays: dict[str, Any] = {k: np.stack(v) for k, v in self.maps.items()}
         ticks = np.asarray(self.ticks, dtype=np.int64)
         tmp = out / (TIMELINE + ".tmp.npz")
         np.savez_compressed(tmp, tick=ticks, sim_time_s=ticks * self.period_s, **arrays,

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
+from typing import cast
 from pathlib import Path
 
 from rant.core.config import Config
@@ -50,12 +51,12 @@ class WorldProcess:
         self.phase, self.barrier, self.stop_reason = JOIN, Barrier(0, set()), ""
         self.say = Announcer(cfg, node, k)
         self.peers: set[str] = set()  # liveliness tokens seen alive, "role/id"
-        self.stopping, self.loop_started = False, None
+        self.stopping, self.loop_started = False, cast(float | None, None)
         self.joining, self.stall = Deadline(cfg.clock.startup_timeout_s), Deadline(0.0)
         for key, topic in ((k.cmd("*"), "cmd"), (k.host_cmd("*"), "hcmd"),
                            (k.supervisor_done(), "sdone"), (k.ready_all(), "ready")):
             node.subscribe(key, topic)
-        node.watch_alive(k.alive_all())
+        node.watch_alive(k.alive_any())
         node.declare_alive(k.alive("world"))
 
     def handle(self, item: Inbound) -> None:
@@ -164,7 +165,7 @@ class WorldProcess:
             return min(clock.hello_period_s, self.joining.left())
         if self.phase == START:
             return max(0.0, self.ticker.pace_s(self.loop_started))
-        return clock.rejoin_hello_period_s if self.sup.need_resync else clock.poll_s
+        return clock.rejoin_hello_period_s if self.sup.need_resync else clock.world_poll_s
 
     def run(self) -> str:
         """Join, then tick until a stop condition; returns the stop reason."""
@@ -203,7 +204,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
             proc.announce_stop("interrupted")
         finally:
             finish(proc, out, time.monotonic() - t0)
-            linger(proc, cfg.clock.stop_linger_s)
+            linger(proc, cfg.faults.stop_linger_s)
     return code
 
 

@@ -18,7 +18,8 @@ from rant.core.messages import EnvState, Sensors
 class Sim(Protocol):
     """What the world loop needs of a simulation."""
 
-    obstacles: list[tuple[float, ...]]
+    @property
+    def obstacles(self) -> list[tuple[str, float, float, float]]: ...
 
     def set_wheels(self, robot: int, left: float, right: float) -> None: ...
     def step(self) -> None: ...
