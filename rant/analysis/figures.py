@@ -1,10 +1,14 @@
-"""PNG figures of a run folder and of an experiment (matplotlib, no pyplot, no display).
+"""Figures of a run folder and of an experiment (matplotlib, no pyplot, no display).
 
 Per run: ground-truth richness in 2-D and 3-D, the blob-vs-coverage mask with true
-trajectories (paper Fig. 2), the visit-count heatmap, particle clouds with true poses
-(Fig. 5) and localisation error over time. Per experiment: visit heatmaps and masks side by
-side per condition (Fig. 3) and the main metrics per condition with 95 % intervals.
-Grids are drawn with row j = y and column i = x over the arena ``[-h, h]^2`` in metres.
+trajectories (paper Fig. 2), the visit-count map, particle clouds with true poses (Fig. 5)
+and localisation error over time. Per experiment: visit maps and masks side by side per
+condition (Fig. 3) and each main metric per condition, every run as a point behind the
+mean and its Student-t 95 % interval. Each kind has a ``build_*`` function returning the
+``Figure`` (tests inspect labels, legends and colorbars on it) and a writer that saves it
+through :func:`rant.analysis.style.save` (PNG at 300 dpi and PDF). The look (fonts,
+colours, sizes) lives in :mod:`rant.analysis.style`. Grids are drawn with row j = y and
+column i = x over the arena ``[-h, h]^2`` in metres.
 """
 
 from __future__ import annotations
@@ -13,105 +17,105 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.colors import ListedColormap
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
+from rant.analysis import stats, style
 from rant.analysis.rundata import RunData, load_run, localisation_error
 
-DPI = 110
-# Paper Fig. 2 encoding: -1 visited background, 0 unvisited background, 1 missed blob cell,
-# 2 covered blob cell; colours: background blue, missed hotspot white, covered hotspot red.
-MASK_CMAP = ListedColormap(["#7fb2e5", "#1f4e8c", "#ffffff", "#d62728"])
-MASK_LABELS = ("visited background", "background", "hotspot (missed)", "hotspot (covered)")
+# ------------------------------------------------------------------------ one run
 
 
-def _extent(h: float) -> list[float]:
-    return [-h, h, -h, h]
+def _draw_mask(ax: Axes, mask: np.ndarray, h: float):
+    return ax.imshow(mask, origin="lower", extent=style.grid_extent(h), cmap=style.MASK_CMAP,
+                     norm=style.MASK_NORM, interpolation="nearest")
 
 
-def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path
+def _draw_visits(ax: Axes, C: np.ndarray, h: float, norm):
+    return ax.imshow(style.zero_masked(C), origin="lower", extent=style.grid_extent(h),
+                     cmap=style.VISITS_CMAP, norm=norm, interpolation="nearest")
 
 
-def _arena_axes(fig: Figure, ax_index: int = 111, h: float = 5.0):
-    ax = fig.add_subplot(ax_index)
-    ax.set_xlim(-h, h)
-    ax.set_ylim(-h, h)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    return ax
+def _visits_label(C: np.ndarray, h: float, what: str = "visits") -> str:
+    cell = style.cell_size_m(C, h)
+    return f"{what} (samples per {cell:.2g} m × {cell:.2g} m cell)\nlog scale; white = 0"
 
 
-def _draw_mask(ax, mask: np.ndarray, h: float) -> None:
-    ax.imshow(mask + 1, origin="lower", extent=_extent(h), cmap=MASK_CMAP, vmin=-0.5,
-              vmax=3.5, interpolation="nearest")
-
-
-def richness_2d(run: RunData, path: Path) -> Path:
+@style.styled
+def build_richness_2d(run: RunData) -> Figure:
     """Ground-truth richness R_g as a heatmap with the blob centres marked."""
     assert run.maps is not None
-    fig = Figure(figsize=(5.5, 4.6))
-    ax = _arena_axes(fig, h=run.half_size_m)
-    im = ax.imshow(run.maps["R"], origin="lower", extent=_extent(run.half_size_m),
-                   cmap="viridis")
+    h = run.half_size_m
+    fig = Figure(figsize=(4.2, 3.5))
+    ax = style.arena_axes(fig.add_subplot(111), h)
+    im = ax.imshow(run.maps["R"], origin="lower", extent=style.grid_extent(h),
+                   cmap=style.RICHNESS_CMAP, vmin=0.0, vmax=1.0)
     if "blob_centers" in run.maps:
         c = run.maps["blob_centers"]
-        ax.plot(c[:, 0], c[:, 1], "w+", ms=10, mew=2, label="blob centres")
-        ax.legend(loc="upper right", fontsize=7)
-    fig.colorbar(im, ax=ax, label="richness")
+        ax.plot(c[:, 0], c[:, 1], "+", color="white", ms=9, mew=1.8, label="blob centre")
+        ax.legend(loc="upper right", framealpha=0.8)
+    fig.colorbar(im, ax=ax, label=style.RICHNESS_LABEL)
     ax.set_title("Ground-truth richness $R_g$")
-    fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
-def richness_3d(run: RunData, path: Path) -> Path:
+@style.styled
+def build_richness_3d(run: RunData) -> Figure:
     """Ground-truth richness R_g as a 3-D surface."""
     assert run.maps is not None
     R = run.maps["R"]
     g = R.shape[0]
     c = -run.half_size_m + (np.arange(g) + 0.5) * (2 * run.half_size_m / g)
     X, Y = np.meshgrid(c, c)
-    fig = Figure(figsize=(6, 4.8))
+    fig = Figure(figsize=(5.0, 3.6))
     ax = fig.add_subplot(111, projection="3d")
-    ax.plot_surface(X, Y, R, cmap="viridis", linewidth=0, antialiased=True)
+    ax.set_box_aspect(None, zoom=0.88)  # room for the z label inside the figure
+    surf = ax.plot_surface(X, Y, R, cmap=style.RICHNESS_CMAP, vmin=0.0, vmax=1.0,
+                           linewidth=0, antialiased=True)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_zlabel("richness")
+    ax.set_zlabel("richness (0–1)")
     ax.set_title("Ground-truth richness $R_g$ (3-D)")
-    fig.tight_layout()
-    return _save(fig, path)
+    fig.colorbar(surf, ax=ax, shrink=0.6, pad=0.16, label=style.RICHNESS_LABEL)
+    return fig
 
 
-def blob_mask(run: RunData, path: Path) -> Path:
+@style.styled
+def build_blob_mask(run: RunData) -> Figure:
     """Blob-vs-coverage mask (-1/0/1/2) with the true trajectories in grey (paper Fig. 2)."""
     assert run.maps is not None
-    fig = Figure(figsize=(5.5, 5.2))
-    ax = _arena_axes(fig, h=run.half_size_m)
-    _draw_mask(ax, run.maps["mask"], run.half_size_m)
+    h = run.half_size_m
+    fig = Figure(figsize=(5.6, 3.5))
+    ax = style.arena_axes(fig.add_subplot(111), h)
+    _draw_mask(ax, run.maps["mask"], h)
+    handles = style.mask_handles()
     if run.truth is not None:
         for r in range(run.truth["x"].shape[0]):
-            ax.plot(run.truth["x"][r], run.truth["y"][r], color="0.45", lw=0.8)
+            ax.plot(run.truth["x"][r], run.truth["y"][r], color=style.TRAJECTORY_COLOR,
+                    lw=0.8)
+        handles.append(style.trajectory_handle())
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.03, 1.0),
+              borderaxespad=0.0, title="cells (paper Fig. 2)")
     m = run.results.get("metrics", {})
+    blobs = len(run.maps["blob_centers"]) if "blob_centers" in run.maps else 4
     ax.set_title(f"Blob vs coverage: recall {100 * m.get('blob_recall', np.nan):.1f} %, "
-                 f"{m.get('blobs_detected', '?')}/4 blobs", fontsize=9)
-    fig.tight_layout()
-    return _save(fig, path)
+                 f"{m.get('blobs_detected', '?')}/{blobs} blobs")
+    return fig
 
 
-def visits(run: RunData, path: Path) -> Path:
-    """Visit-count heatmap C."""
+@style.styled
+def build_visits(run: RunData) -> Figure:
+    """Visit-count map C on a log scale, never-visited cells white."""
     assert run.maps is not None
-    fig = Figure(figsize=(5.5, 4.6))
-    ax = _arena_axes(fig, h=run.half_size_m)
-    im = ax.imshow(run.maps["C"], origin="lower", extent=_extent(run.half_size_m),
-                   cmap="inferno", interpolation="nearest")
-    fig.colorbar(im, ax=ax, label="samples per cell")
-    ax.set_title("Visit counts C")
-    fig.tight_layout()
-    return _save(fig, path)
+    h, C = run.half_size_m, run.maps["C"]
+    fig = Figure(figsize=(4.4, 3.5))
+    ax = style.arena_axes(fig.add_subplot(111), h)
+    im = _draw_visits(ax, C, h, style.visits_norm([C]))
+    cbar = fig.colorbar(im, ax=ax, label=_visits_label(C, h))
+    style.log_colorbar_ticks(cbar)
+    ax.set_title(f"Visit counts C ({int(np.count_nonzero(C > 0))} cells visited)")
+    return fig
 
 
 def _snapshot_tick(run: RunData, tick: int | None) -> int:
@@ -131,72 +135,156 @@ def _true_pose(run: RunData, robot: int, tick: int) -> tuple[float, float] | Non
     return float(run.truth["x"][robot, idx[0]]), float(run.truth["y"][robot, idx[0]])
 
 
-ZOOM_M = 0.4  # half width of each robot's zoom window: clouds are centimetres wide
+ZOOM_MARGIN = 1.15  # zoom half width >= margin x the 99th-percentile particle offset
+ZOOM_STEPS_CM = (1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0, 50.0, 100.0)  # round half widths
+MAX_ZOOMS = 6  # robots shown in zoom panels (2 rows of 3)
 
 
-def particles(run: RunData, path: Path, tick: int | None = None) -> Path:
+def zoom_half_width_cm(dx_cm: np.ndarray, dy_cm: np.ndarray) -> float:
+    """Round half width (cm) of a zoom window holding nearly all of a cloud's offsets."""
+    off = np.abs(np.concatenate([dx_cm[np.isfinite(dx_cm)], dy_cm[np.isfinite(dy_cm)]]))
+    need = ZOOM_MARGIN * float(np.percentile(off, 99)) if off.size else 0.0
+    return next((s for s in ZOOM_STEPS_CM if s >= need), float(np.ceil(need)))
+
+
+def _cloud_cm(px: np.ndarray, py: np.ndarray, true: tuple[float, float] | None
+              ) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """A cloud's particle offsets and its mean's offset, in cm from the true pose (or mean)."""
+    ok = np.isfinite(px) & np.isfinite(py)
+    mean = (float(np.mean(px[ok])), float(np.mean(py[ok])))
+    ref = true if true is not None else mean
+    return ((px[ok] - ref[0]) * 100.0, (py[ok] - ref[1]) * 100.0,
+            (mean[0] - ref[0]) * 100.0, (mean[1] - ref[1]) * 100.0)
+
+
+def _zoom_panel(ax: Axes, cloud: tuple[np.ndarray, np.ndarray, float, float], truth: bool,
+                robot: int, half: float) -> None:
+    """One robot's cloud in cm about its true pose: truth below, cloud above, hollow mean."""
+    dx, dy, mx, my = cloud
+    if truth:
+        ax.plot(0.0, 0.0, "+", color=style.TRUTH_COLOR, ms=12, mew=0.9, zorder=2)
+    ax.scatter(dx, dy, s=6, color=style.robot_color(robot), alpha=0.75, linewidths=0,
+               zorder=3)
+    ax.plot(mx, my, "o", mfc="none", mec=style.TRUTH_COLOR, ms=6, mew=0.9, zorder=4)
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    ax.set_aspect("equal")
+    ax.set_xticks([-half, 0.0, half])
+    ax.set_yticks([-half, 0.0, half])
+    ax.set_xlabel("Δx (cm)")
+    ax.set_ylabel("Δy (cm)")
+    err = f": {np.hypot(mx, my):.1f} cm off" if truth else ""
+    ax.set_title(f"robot {robot}{err}", color=style.robot_color(robot))
+
+
+@style.styled
+def build_particles(run: RunData, tick: int | None = None) -> Figure:
     """True poses on R_g beside a zoom on each robot's particle cloud at one tick (Fig. 5)."""
     assert run.particles is not None
     pt = run.particles
     k = _snapshot_tick(run, tick)
-    rows = np.flatnonzero(pt.tick == k)[:6]
+    rows = np.flatnonzero(pt.tick == k)[:MAX_ZOOMS]
     h = run.half_size_m
-    fig = Figure(figsize=(12, 5.2))
-    gs = fig.add_gridspec(2, 5)
-    arena = fig.add_subplot(gs[:, :2])
-    arena.set_aspect("equal")
-    arena.set_xlim(-h, h)
-    arena.set_ylim(-h, h)
+    ncol = max(1, min(3, rows.size))
+    nrow = max(1, -(-rows.size // 3))
+    fig = Figure(figsize=(style.PAGE_IN, 3.6 if nrow == 1 else 4.6), layout="constrained")
+    left, right = fig.subfigures(1, 2, width_ratios=[1.0, 1.35], wspace=0.02)
+    arena = style.arena_axes(left.add_subplot(111), h)
     if run.maps is not None:
-        arena.imshow(run.maps["R"], origin="lower", extent=_extent(h), cmap="viridis")
+        im = arena.imshow(run.maps["R"], origin="lower", extent=style.grid_extent(h),
+                          cmap=style.RICHNESS_BACKDROP, vmin=0.0, vmax=1.0, zorder=0)
+        left.colorbar(im, ax=arena, location="bottom", shrink=0.8, aspect=30,
+                      label=style.RICHNESS_LABEL)
+    zooms = right.subplots(nrow, ncol, squeeze=False)
+    trues = [_true_pose(run, int(pt.robot[row]), k) for row in rows]
+    clouds = [_cloud_cm(pt.px[row], pt.py[row], t) for row, t in zip(rows, trues, strict=True)]
+    # one scale for every zoom panel, so clouds compare by eye
+    half = zoom_half_width_cm(np.concatenate([np.append(c[0], c[2]) for c in clouds] or [[]]),
+                              np.concatenate([np.append(c[1], c[3]) for c in clouds] or [[]]))
     for n, row in enumerate(rows):
         r = int(pt.robot[row])
-        col = f"C{r % 10}"
-        ax = fig.add_subplot(gs[n // 3, 2 + n % 3])
-        cx, cy = float(np.nanmean(pt.px[row])), float(np.nanmean(pt.py[row]))
-        ax.scatter(pt.px[row], pt.py[row], s=6, color=col, alpha=0.6)
-        ax.plot(cx, cy, "o", mfc="none", mec="k", ms=8, label="cloud mean")
-        true = _true_pose(run, r, k)
+        col = style.robot_color(r)
+        true = trues[n]
+        if run.truth is not None and r < run.truth["x"].shape[0]:
+            upto = run.truth["ticks"] <= k
+            arena.plot(run.truth["x"][r, upto], run.truth["y"][r, upto], color=col, lw=0.6,
+                       alpha=0.6, zorder=1)
         if true is not None:
-            ax.plot(*true, "kx", ms=9, mew=2, label="true pose")
-            arena.plot(*true, "x", color=col, ms=9, mew=2.5)
-            cx, cy = true
-        arena.scatter(pt.px[row], pt.py[row], s=2, color=col)
-        ax.set_xlim(cx - ZOOM_M, cx + ZOOM_M)
-        ax.set_ylim(cy - ZOOM_M, cy + ZOOM_M)
-        ax.set_aspect("equal")
-        ax.set_title(f"robot {r}", fontsize=8)
-        ax.tick_params(labelsize=6)
-        if n == 0:
-            ax.legend(fontsize=6, loc="upper right")
-    arena.set_title(f"True poses (x) and particles at t = {k * run.period_s:.1f} s", fontsize=9)
-    arena.set_xlabel("x (m)")
-    arena.set_ylabel("y (m)")
-    fig.tight_layout()
-    return _save(fig, path)
+            arena.plot(*true, "o", mfc="none", mec=col, ms=9, mew=1.4, zorder=2)
+            arena.annotate(str(r), true, xytext=(6, 6), textcoords="offset points",
+                           color=col, fontsize=style.BASE_PT, fontweight="bold")
+        arena.scatter(pt.px[row], pt.py[row], s=2, color=col, linewidths=0, zorder=3)
+        _zoom_panel(zooms[n // 3, n % 3], clouds[n], true is not None, r, half)
+    for ax in zooms.flat[rows.size:]:
+        ax.set_visible(False)
+    arena.set_title(f"t = {k * run.period_s:.1f} s: true pose (○), track, particles")
+    if rows.size:
+        handles = [Line2D([], [], ls="", marker="+", color=style.TRUTH_COLOR, ms=10,
+                          label="true pose"),
+                   Line2D([], [], ls="", marker=".", color="0.35", label="particles"),
+                   Line2D([], [], ls="", marker="o", mfc="none", mec=style.TRUTH_COLOR,
+                          label="cloud mean")]
+        right.legend(handles=handles, loc="outside lower center", ncol=3)
+    right.suptitle(f"Particle clouds about the true pose (±{half:g} cm)", fontsize=style.TITLE_PT)
+    return fig
+
+
+@style.styled
+def build_localisation(run: RunData) -> Figure:
+    """Localisation error (estimate vs truth, matched by tick) over sim time per robot."""
+    errs = localisation_error(run)
+    fig = Figure(figsize=(style.PAGE_IN * 0.75, 2.8))
+    ax = fig.add_subplot(111)
+    for r, (tk, e) in sorted(errs.items()):
+        ax.plot(tk * run.period_s, e, lw=1, color=style.robot_color(r), label=f"robot {r}")
+    ax.set_xlabel("sim time (s)")
+    ax.set_ylabel("position error (m)")
+    ax.set_ylim(bottom=0.0)
+    loc = run.results.get("localisation") or {}
+    mae = loc.get("mae_m")
+    ax.set_title("Localisation error, estimate vs truth"
+                 + (f" (team MAE {mae:.3f} m)" if mae is not None else ""))
+    if errs:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def richness_2d(run: RunData, path: Path) -> Path:
+    """Write :func:`build_richness_2d` (PNG + PDF); returns the PNG path."""
+    return style.save(build_richness_2d(run), path)
+
+
+def richness_3d(run: RunData, path: Path) -> Path:
+    """Write :func:`build_richness_3d` (PNG + PDF); returns the PNG path."""
+    return style.save(build_richness_3d(run), path)
+
+
+def blob_mask(run: RunData, path: Path) -> Path:
+    """Write :func:`build_blob_mask` (PNG + PDF); returns the PNG path."""
+    return style.save(build_blob_mask(run), path)
+
+
+def visits(run: RunData, path: Path) -> Path:
+    """Write :func:`build_visits` (PNG + PDF); returns the PNG path."""
+    return style.save(build_visits(run), path)
+
+
+def particles(run: RunData, path: Path, tick: int | None = None) -> Path:
+    """Write :func:`build_particles` (PNG + PDF); returns the PNG path."""
+    return style.save(build_particles(run, tick), path)
 
 
 def localisation(run: RunData, path: Path) -> Path:
-    """Localisation error (estimate vs truth, matched by tick) over sim time per robot."""
-    errs = localisation_error(run)
-    fig = Figure(figsize=(7, 3.8))
-    ax = fig.add_subplot(111)
-    for r, (tk, e) in sorted(errs.items()):
-        ax.plot(tk * run.period_s, e, lw=1, label=f"robot {r}")
-    ax.set_xlabel("sim time (s)")
-    ax.set_ylabel("position error (m)")
-    loc = run.results.get("localisation") or {}
-    mae = loc.get("mae_m")
-    ax.set_title("Localisation error" + (f" (team MAE {mae:.3f} m)" if mae is not None else ""))
-    if errs:
-        ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return _save(fig, path)
+    """Write :func:`build_localisation` (PNG + PDF); returns the PNG path."""
+    return style.save(build_localisation(run), path)
 
 
 def make_run_figures(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:
-    """Write every figure the run folder has data for into ``out_dir`` (default run/figures)."""
+    """Write every figure the run folder has data for into ``out_dir`` (default run/figures).
+
+    Returns the PNG paths; each has a PDF of the same stem beside it.
+    """
     run = load_run(run_dir)
     out = Path(out_dir) if out_dir is not None else run.path / "figures"
     made: list[Path] = []
@@ -215,56 +303,121 @@ def make_run_figures(run_dir: str | Path, out_dir: str | Path | None = None) -> 
 # ------------------------------------------------------------------------ experiments
 
 
-def _panels(n: int, size: float = 3.6) -> tuple[Figure, list]:
-    fig = Figure(figsize=(size * max(n, 1) + 0.8, size + 0.6))
-    return fig, [fig.add_subplot(1, max(n, 1), i + 1) for i in range(max(n, 1))]
+def _panels(n: int, size: float = 2.6, extra: float = 1.0,
+            below: float = 0.9) -> tuple[Figure, list[Axes]]:
+    n = max(n, 1)
+    fig = Figure(figsize=(size * n + extra, size + below), layout="constrained")
+    return fig, [fig.add_subplot(1, n, i + 1) for i in range(n)]
+
+
+@style.styled
+def build_visit_heatmaps(panels: Sequence[tuple[str, np.ndarray]],
+                         title: str = "Visit counts", half_size_m: float = 5.0,
+                         what: str = "mean visits") -> Figure:
+    """Visit maps side by side, one per condition, on one shared log scale (Fig. 3)."""
+    fig, axes = _panels(len(panels))
+    norm = style.visits_norm([c for _, c in panels])
+    im = None
+    for ax, (label, C) in zip(axes, panels, strict=False):
+        style.arena_axes(ax, half_size_m)
+        im = _draw_visits(ax, C, half_size_m, norm)
+        ax.set_title(label)
+    if im is not None:
+        cbar = fig.colorbar(im, ax=axes, shrink=0.85,
+                            label=_visits_label(panels[0][1], half_size_m, what))
+        style.log_colorbar_ticks(cbar)
+    fig.suptitle(title)
+    return fig
+
+
+@style.styled
+def build_mask_panels(panels: Sequence[tuple[str, np.ndarray]],
+                      title: str = "Blob vs coverage", half_size_m: float = 5.0) -> Figure:
+    """Blob-vs-coverage masks side by side, one per condition (paper Fig. 2 per condition)."""
+    fig, axes = _panels(len(panels), extra=0.4, below=1.7)
+    for ax, (label, mask) in zip(axes, panels, strict=False):
+        style.arena_axes(ax, half_size_m)
+        _draw_mask(ax, mask, half_size_m)
+        ax.set_title(label)
+    fig.legend(handles=style.mask_handles(), loc="outside lower center", ncol=2,
+               title="cells (paper Fig. 2)")
+    fig.suptitle(title)
+    return fig
+
+
+CI_NAME = "mean with Student-t 95 % CI"  # what the report's table and stats.summarize give
+PAPER_SHIFT = 0.3  # paper diamonds sit right of the strip, not on the mean bar
+
+
+GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0  # low-discrepancy step for the strip offsets
+
+
+def strip_offsets(n: int, width: float = 0.3) -> np.ndarray:
+    """Horizontal offsets for n points: spread like jitter, but fixed (no random draw)."""
+    return ((np.arange(n) * GOLDEN) % 1.0 - 0.5) * width
+
+
+@style.styled
+def build_metric_by_condition(metric: str, labels: Sequence[str],
+                              values: Sequence[Sequence[float]], factor: str,
+                              title: str = "",
+                              paper: Sequence[float | None] | None = None) -> Figure:
+    """One metric per condition: every run as a point, mean and 95 % CI on top, paper diamonds.
+
+    ``values[c]`` are the per-seed values of condition ``labels[c]`` (non-finite ones are
+    dropped, as in the report's table); the interval is :func:`stats.summarize`'s.
+    """
+    fig = Figure(figsize=(max(3.4, 1.1 * len(labels) + 2.6), 3.0))
+    ax = fig.add_subplot(111)
+    ticks = []
+    for c, vals in enumerate(values):
+        x = stats.finite(vals)
+        s = stats.summarize(x)
+        ticks.append(f"{labels[c]}\nn = {s.n}")
+        ax.scatter(c + strip_offsets(x.size), x, s=14, alpha=0.55, linewidths=0, zorder=2,
+                   color=style.PALETTE[c % len(style.PALETTE)])
+        if s.n:
+            lo = s.mean - s.lo if np.isfinite(s.lo) else 0.0
+            hi = s.hi - s.mean if np.isfinite(s.hi) else 0.0
+            ax.errorbar([c], [s.mean], yerr=[[lo], [hi]], fmt="_", ms=22, mew=2.0,
+                        color="black", ecolor="black", elinewidth=1.2, capsize=5, zorder=3)
+    handles = [Line2D([], [], ls="", marker="o", color="0.5", alpha=0.6,
+                      label="one run (seed)"),
+               Line2D([], [], ls="-", marker="_", ms=12, color="black", label=CI_NAME)]
+    if paper is not None and any(p is not None for p in paper):
+        pv = [np.nan if p is None else p for p in paper]
+        ax.plot(np.arange(len(labels)) + PAPER_SHIFT, pv, "D", mfc="none",
+                mec=style.PAPER_COLOR, mew=1.5, ms=7, zorder=4)
+        handles.append(Line2D([], [], ls="", marker="D", mfc="none", mec=style.PAPER_COLOR,
+                              mew=1.5, label="paper (single run)"))
+    ax.set_xticks(np.arange(len(labels)), ticks)
+    ax.set_xlim(-0.6, len(labels) - 0.4)
+    ax.set_xlabel(factor)
+    ax.set_ylabel(metric)
+    head = f"{title}: {metric}" if title else metric
+    ax.set_title(f"{head}\ndots: one run per seed; bar: {CI_NAME}")
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+              borderaxespad=0.0)
+    ax.grid(axis="y", alpha=0.3)
+    return fig
 
 
 def visit_heatmaps(panels: Sequence[tuple[str, np.ndarray]], path: Path,
                    title: str = "Visit counts", half_size_m: float = 5.0) -> Path:
-    """Visit heatmaps side by side, one per condition, on one shared colour scale (Fig. 3)."""
-    fig, axes = _panels(len(panels))
-    vmax = max([float(np.nanmax(c)) for _, c in panels if c.size] + [1.0])
-    im = None
-    for ax, (label, C) in zip(axes, panels, strict=False):
-        im = ax.imshow(C, origin="lower", extent=_extent(half_size_m), cmap="inferno",
-                       vmin=0, vmax=vmax, interpolation="nearest")
-        ax.set_title(label, fontsize=9)
-        ax.set_aspect("equal")
-    if im is not None:
-        fig.colorbar(im, ax=axes, shrink=0.8, label="samples per cell")
-    fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    """Write :func:`build_visit_heatmaps` (PNG + PDF); returns the PNG path."""
+    return style.save(build_visit_heatmaps(panels, title, half_size_m), path)
 
 
 def mask_panels(panels: Sequence[tuple[str, np.ndarray]], path: Path,
                 title: str = "Blob vs coverage", half_size_m: float = 5.0) -> Path:
-    """Blob-vs-coverage masks side by side, one per condition (paper Fig. 2 per condition)."""
-    fig, axes = _panels(len(panels))
-    for ax, (label, mask) in zip(axes, panels, strict=False):
-        _draw_mask(ax, mask, half_size_m)
-        ax.set_title(label, fontsize=9)
-    fig.suptitle(title + ": blue background, white missed hotspot, red covered", fontsize=10)
-    return _save(fig, path)
+    """Write :func:`build_mask_panels` (PNG + PDF); returns the PNG path."""
+    return style.save(build_mask_panels(panels, title, half_size_m), path)
 
 
-def metric_bars(metric: str, labels: Sequence[str], means: Sequence[float],
-                lows: Sequence[float], highs: Sequence[float], path: Path,
-                paper: Sequence[float | None] | None = None) -> Path:
-    """One metric per condition: mean with its 95 % interval, paper values as diamonds."""
-    fig = Figure(figsize=(1.4 * len(labels) + 2.5, 3.6))
-    ax = fig.add_subplot(111)
-    m = np.asarray(means, dtype=float)
-    lo = np.where(np.isfinite(lows), m - np.asarray(lows, dtype=float), 0.0)
-    hi = np.where(np.isfinite(highs), np.asarray(highs, dtype=float) - m, 0.0)
-    x = np.arange(len(labels))
-    ax.bar(x, np.nan_to_num(m), yerr=[lo, hi], capsize=4, color="C0", alpha=0.8, label="ours")
-    if paper is not None and any(p is not None for p in paper):
-        pv = [np.nan if p is None else p for p in paper]
-        ax.plot(x, pv, "D", color="C3", label="paper")
-    ax.set_xticks(x, labels)
-    ax.set_ylabel(metric)
-    ax.legend(fontsize=7)
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    return _save(fig, path)
+def metric_by_condition(metric: str, labels: Sequence[str],
+                        values: Sequence[Sequence[float]], path: Path, factor: str,
+                        title: str = "",
+                        paper: Sequence[float | None] | None = None) -> Path:
+    """Write :func:`build_metric_by_condition` (PNG + PDF); returns the PNG path."""
+    return style.save(build_metric_by_condition(metric, labels, values, factor, title, paper),
+                      path)

@@ -52,6 +52,9 @@ ROWS = (
     Row("robots_lost.count", "Robots lost", 1, 2),
     Row("wall_time_s", "Wall time per run (s)", 1, 1),
 )
+# Readable names of the experiments' factors, for the x axis of the metric figures.
+FACTOR_NAMES = {"run.robots": "team size N", "run.coordination": "coordination",
+                "run.localisation": "localisation", "run.weather": "weather"}
 BAR_ROWS = ("metrics.world_coverage", "metrics.blob_recall", "metrics.f1",
             "metrics.redundancy", "localisation.mae_m")
 
@@ -136,16 +139,17 @@ def make_figures(exp: Experiment, records: Sequence[Record], out: Path) -> list[
                                            f"{exp.name}: visit counts per condition"))
         made.append(figures.mask_panels(masks, out / "masks_by_condition.png",
                                          f"{exp.name}: blob vs coverage"))
+    factor = f"{FACTOR_NAMES.get(exp.factor, exp.factor)} ({exp.factor})"
     for key in BAR_ROWS:
         row = next(r for r in ROWS if r.key == key)
-        sums = [stats.summarize([number(r, key) * row.scale for r in _ok(records, c.label)])
-                for c in exp.conditions]
-        if all(s.n == 0 for s in sums):
+        values = [[number(r, key) * row.scale for r in _ok(records, c.label)]
+                  for c in exp.conditions]
+        if all(stats.summarize(v).n == 0 for v in values):
             continue
         paper = [exp.paper.get(c.label, {}).get(key) for c in exp.conditions]
-        made.append(figures.metric_bars(
-            row.label, [c.label for c in exp.conditions], [s.mean for s in sums],
-            [s.lo for s in sums], [s.hi for s in sums], out / f"{key.split('.')[-1]}.png",
+        made.append(figures.metric_by_condition(
+            row.label, [c.label for c in exp.conditions], values,
+            out / f"{key.split('.')[-1]}.png", factor, exp.name,
             [None if p is None else p * row.scale for p in paper]))
     return made
 
