@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -89,7 +90,7 @@ def build_blob_mask(run: RunData) -> Figure:
     fig = Figure(figsize=(5.6, 3.5))
     ax = style.arena_axes(fig.add_subplot(111), h)
     _draw_mask(ax, run.maps["mask"], h)
-    handles = style.mask_handles()
+    handles: list[Artist] = [*style.mask_handles()]
     if run.truth is not None:
         for r in range(run.truth["x"].shape[0]):
             ax.plot(run.truth["x"][r], run.truth["y"][r], color=style.TRAJECTORY_COLOR,
@@ -188,7 +189,8 @@ def build_particles(run: RunData, tick: int | None = None) -> Figure:
     ncol = max(1, min(3, rows.size))
     nrow = max(1, -(-rows.size // 3))
     fig = Figure(figsize=(style.PAGE_IN, 3.6 if nrow == 1 else 4.6), layout="constrained")
-    left, right = fig.subfigures(1, 2, width_ratios=[1.0, 1.35], wspace=0.02)
+    subs = np.asarray(fig.subfigures(1, 2, width_ratios=[1.0, 1.35], wspace=0.02))
+    left, right = subs.flat
     arena = style.arena_axes(left.add_subplot(111), h)
     if run.maps is not None:
         im = arena.imshow(run.maps["R"], origin="lower", extent=style.grid_extent(h),
@@ -199,8 +201,9 @@ def build_particles(run: RunData, tick: int | None = None) -> Figure:
     trues = [_true_pose(run, int(pt.robot[row]), k) for row in rows]
     clouds = [_cloud_cm(pt.px[row], pt.py[row], t) for row, t in zip(rows, trues, strict=True)]
     # one scale for every zoom panel, so clouds compare by eye
-    half = zoom_half_width_cm(np.concatenate([np.append(c[0], c[2]) for c in clouds] or [[]]),
-                              np.concatenate([np.append(c[1], c[3]) for c in clouds] or [[]]))
+    empty = [np.zeros(0)]
+    half = zoom_half_width_cm(np.concatenate([np.append(c[0], c[2]) for c in clouds] or empty),
+                              np.concatenate([np.append(c[1], c[3]) for c in clouds] or empty))
     for n, row in enumerate(rows):
         r = int(pt.robot[row])
         col = style.robot_color(r)
@@ -372,7 +375,7 @@ def build_metric_by_condition(metric: str, labels: Sequence[str],
     ticks = []
     for c, vals in enumerate(values):
         x = stats.finite(vals)
-        s = stats.summarize(x)
+        s = stats.summarize(list(x))
         ticks.append(f"{labels[c]}\nn = {s.n}")
         ax.scatter(c + strip_offsets(x.size), x, s=14, alpha=0.55, linewidths=0, zorder=2,
                    color=style.PALETTE[c % len(style.PALETTE)])

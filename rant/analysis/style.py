@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import ParamSpec
+from typing import Any, ParamSpec
 
 import matplotlib as mpl
 import numpy as np
@@ -24,6 +24,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+from matplotlib.typing import RcKeyType
 
 # ------------------------------------------------------------------ sizes and fonts
 DPI = 300  # print resolution of the PNG (journals ask for >= 300 dpi for line art + images)
@@ -35,7 +36,7 @@ TITLE_PT = 9.5
 SUPTITLE_PT = 10.0
 MIN_PT = 8.0  # smallest text anywhere: tick labels, legends, colorbar ticks
 
-RC: dict[str, object] = {
+RC: dict[RcKeyType, Any] = {
     "font.family": "DejaVu Sans",  # ships with matplotlib: same glyphs on every machine
     "font.size": BASE_PT,
     "axes.titlesize": TITLE_PT,
@@ -139,9 +140,9 @@ def arena_axes(ax: Axes, h: float) -> Axes:
     return ax
 
 
-def grid_extent(h: float) -> list[float]:
+def grid_extent(h: float) -> tuple[float, float, float, float]:
     """imshow extent of a grid over the arena ``[-h, h]^2`` (row j = y, column i = x)."""
-    return [-h, h, -h, h]
+    return (-h, h, -h, h)
 
 
 def cell_size_m(grid: np.ndarray, h: float) -> float:
