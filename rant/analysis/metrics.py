@@ -138,13 +138,22 @@ def match_errors(tel_robot: np.ndarray, tel_tick: np.ndarray, tel_x: np.ndarray,
     ``ticks`` (T,) are the truth ticks, ``true_x``/``true_y`` (N, T) with NaN where a
     robot is dead; rows whose tick or robot has no finite truth are left out.
     """
+    timed = match_errors_timed(tel_robot, tel_tick, tel_x, tel_y, ticks, true_x, true_y)
+    return {r: e for r, (_, e) in timed.items()}
+
+
+def match_errors_timed(tel_robot: np.ndarray, tel_tick: np.ndarray, tel_x: np.ndarray,
+                       tel_y: np.ndarray, ticks: np.ndarray, true_x: np.ndarray,
+                       true_y: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """:func:`match_errors` with the tick of each error: robot -> (ticks, errors), in
+    telemetry order, so a prefix cut at a tick gives the errors known by then."""
     robot = np.asarray(tel_robot, dtype=np.int64)
     tick = np.asarray(tel_tick, dtype=np.int64)
     ex, ey = np.asarray(tel_x, dtype=float), np.asarray(tel_y, dtype=float)
     ticks = np.asarray(ticks, dtype=np.int64)
     tx_all, ty_all = np.asarray(true_x, dtype=float), np.asarray(true_y, dtype=float)
     if ticks.size == 0 or tx_all.size == 0:
-        return {int(r): np.zeros(0) for r in np.unique(robot)}
+        return {int(r): (np.zeros(0, dtype=np.int64), np.zeros(0)) for r in np.unique(robot)}
     order = np.argsort(ticks, kind="stable")
     k = np.minimum(np.searchsorted(ticks[order], tick), ticks.size - 1)
     col = order[k]
@@ -154,4 +163,5 @@ def match_errors(tel_robot: np.ndarray, tel_tick: np.ndarray, tel_x: np.ndarray,
     ty = np.where(ok, ty_all[r_safe, col], np.nan)
     e = np.hypot(ex - tx, ey - ty)
     good = np.isfinite(e)
-    return {int(r): e[good & (robot == r)] for r in np.unique(robot)}
+    return {int(r): (tick[good & (robot == r)], e[good & (robot == r)])
+            for r in np.unique(robot)}
