@@ -65,29 +65,34 @@ def test_grid_refuses_bad_input() -> None:
 
 
 def _coordination_fake(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
-    """On: lower redundancy, same recall; seed 3 of 'off' fails."""
+    """On: lower redundancy, recall 1 point lower (inside the 5-point margin); seed 3 of
+    'off' fails. Seed-to-seed spread, as real runs have."""
     if spec.condition == "off" and spec.seed == 3:
         raise RuntimeError("boom: supervisor died")
     on = spec.condition == "on"
-    res = results_dict(5, spec.seed, {"redundancy": (0.3 if on else 0.6) + 0.01 * spec.seed,
-                                      "blob_recall": 0.5 + 0.01 * spec.seed})
+    wobble = 0.01 * ((spec.seed * 7) % 5) + 0.003 * on * ((spec.seed * 3) % 4)
+    res = results_dict(5, spec.seed, {"redundancy": (0.3 if on else 0.6) + wobble,
+                                      "blob_recall": 0.5 + wobble - 0.01 * on})
     write_run(run_dir, robots=2, seed=spec.seed, ticks=40, results=res)
     return res
 
 
+SEEDS8 = list(range(1, 9))  # 7 complete pairs: enough for p < 0.05 / 3 in a rank test
+
+
 def test_runner_records_failure_progress_csv_and_report(tmp_path: Path) -> None:
     err = io.StringIO()
-    records, report = run_experiment("coordination", [1, 2, 3, 4, 5], tmp_path, jobs=2,
+    records, report = run_experiment("coordination", SEEDS8, tmp_path, jobs=2,
                                      execute=_coordination_fake, progress=err)
-    assert len(records) == 10
+    assert len(records) == 16
     failed = [r for r in records if r["status"] == "failed"]
     assert len(failed) == 1 and "boom: supervisor died" in failed[0]["error"]
     lines = err.getvalue().splitlines()
-    assert len(lines) == 10 and lines[-1].startswith("[10/10]") and "ETA" in lines[0]
+    assert len(lines) == 16 and lines[-1].startswith("[16/16]") and "ETA" in lines[0]
     assert "1 failed" in lines[-1]
 
     rows = read_csv(tmp_path / "runs.csv")
-    assert len(rows) == 10 and rows[0]["condition"] == "on"
+    assert len(rows) == 16 and rows[0]["condition"] == "on"
     assert {"metrics.world_coverage", "localisation.per_robot.0.mae_m", "messages.dropped",
             "robots_lost.count", "derived.blob_mode_fraction"} <= set(rows[0])
     text = report.read_text()

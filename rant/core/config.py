@@ -282,6 +282,23 @@ class SupervisorSection:
 
 
 @dataclass(frozen=True)
+class ExperimentsSection:
+    """Statistics of experiment reports (not read by a run)."""
+
+    alpha: float
+    normality_alpha: float
+    noninferiority_margin: float
+
+    def __post_init__(self) -> None:
+        """Range checks: levels in (0, 1), the margin in [0, 1)."""
+        for key in ("alpha", "normality_alpha"):
+            if not 0.0 < getattr(self, key) < 1.0:
+                raise ConfigError(f"'experiments.{key}' must be in (0, 1)")
+        if not 0.0 <= self.noninferiority_margin < 1.0:
+            raise ConfigError("'experiments.noninferiority_margin' must be in [0, 1)")
+
+
+@dataclass(frozen=True)
 class Config:
     run: RunSection
     clock: ClockSection
@@ -291,6 +308,7 @@ class Config:
     world: WorldSection
     agent: AgentSection
     supervisor: SupervisorSection
+    experiments: ExperimentsSection
 
     @property
     def active_weather(self) -> Weather:

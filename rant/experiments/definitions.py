@@ -1,17 +1,24 @@
-"""The four experiments as data, and the pure step that expands one into run specs.
+"""The four experiments as data, factorial sweeps, and the pure step that expands one into
+run specs.
 
 An :class:`Experiment` is a list of conditions (config overrides) plus the paper's values
 for them; :func:`grid` crosses conditions with seeds into :class:`RunSpec` records without
-touching the disk, so it is tested on its own (mesa's batchrunner shape).
+touching the disk, so it is tested on its own (mesa's batchrunner shape). A sweep
+(:func:`sweep`, from a ``[grid]`` table of dotted config keys to lists of values) is an
+Experiment whose conditions are the full factorial of its keys.
 """
 
 from __future__ import annotations
 
+import itertools
 import re
-from collections.abc import Sequence
+import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
-from rant.core.config import parse_override
+from rant.core.config import ConfigError, load_config, override, parse_override
 
 
 @dataclass(frozen=True)
@@ -22,6 +29,7 @@ class Condition:
     slug: str
     value: float | str
     overrides: tuple[str, ...]
+    levels: tuple[tuple[str, Any], ...] = ()  # sweeps: (dotted key, value) of each factor
 
 
 @dataclass(frozen=True)
@@ -35,6 +43,12 @@ class Experiment:
     conditions: tuple[Condition, ...]
     hypotheses: tuple[str, ...]
     paper: dict[str, dict[str, float]] = field(default_factory=dict)  # label -> key -> value
+    grid: tuple[tuple[str, tuple[Any, ...]], ...] = ()  # sweeps: (dotted key, values)
+
+    @property
+    def varied(self) -> tuple[str, ...]:
+        """The config keys the conditions set (a sweep's grid keys, else ``factor``)."""
+        return tuple(k for k, _ in self.grid) or (self.factor,)
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,7 @@ class RunSpec:
     seed: int
     name: str
     overrides: tuple[str, ...]
+    levels: tuple[tuple[str, Any], ...] = ()  # the condition's factor levels (sweeps)
 
 
 # Paper values in the units of results.json: fractions stay fractions (shown as %).
@@ -125,15 +140,15 @@ NAMES = ("team-size", "localisation", "coordination", "weather")
 _SLUG = re.compile(r"[^A-Za-z0-9_.-]")
 
 
-def grid(name: str, seeds: Sequence[int], overrides: Sequence[str] = (),
+def grid(name: str | Experiment, seeds: Sequence[int], overrides: Sequence[str] = (),
          robots: Sequence[int] | None = None) -> list[RunSpec]:
-    """Every (condition, seed) run of experiment ``name``, condition-major, as RunSpecs.
+    """Every (condition, seed) run of experiment ``name`` (or of a sweep), condition-major.
 
     Override order: the sweep's hosting default, the experiment base, then the user's
-    ``overrides``, then the condition, then ``run.seed``. A user override of the factor
-    itself is refused (it would make every condition the same run).
+    ``overrides``, then the condition, then ``run.seed``. A user override of a key the
+    conditions set is refused (it would make every condition the same run).
     """
-    exp = experiment(name, robots)
+    exp = name if isinstance(name, Experiment) else experiment(name, robots)
     if not seeds:
         raise ValueError("at least one seed is needed")
     if len(set(seeds)) != len(seeds):
@@ -141,9 +156,9 @@ def grid(name: str, seeds: Sequence[int], overrides: Sequence[str] = (),
     for text in overrides:
         keys, _ = parse_override(text)
         dotted = ".".join(keys)
-        if dotted == exp.factor:
-            raise ValueError(f"--set {text}: '{dotted}' is what experiment {name} varies")
-        if dotted in ("run.seed", "run.run_id", "run.out"):
+        if dotted in exp.varied:
+            raise ValueError(f"--set {text}: '{dotted}' is what experiment {exp.name} varies")
+        if dotted in PER_RUN:
             raise ValueError(f"--set {text}: '{dotted}' is set per run by the experiment")
     specs = []
     for cond in exp.conditions:
@@ -152,5 +167,104 @@ def grid(name: str, seeds: Sequence[int], overrides: Sequence[str] = (),
                 exp.name, cond.label, cond.value, int(seed),
                 f"{_SLUG.sub('_', cond.slug)}-s{int(seed):03d}",
                 (*SWEEP_HOSTING, *exp.base, *overrides, *cond.overrides,
-                 f"run.seed={int(seed)}")))
+                 f"run.seed={int(seed)}"), cond.levels))
     return specs
+
+
+# ------------------------------------------------------------------------------ sweeps
+
+PER_RUN = ("run.seed", "run.run_id", "run.out")  # keys every run sets for itself
+NAME_MAX = 24  # characters of a sweep's name and of a condition's slug: run ids stay < 64
+_GRID_FILE_KEYS = {"grid", "name", "description"}
+
+
+class GridError(ValueError):
+    """A sweep's grid is unusable; the message names the key."""
+
+
+def _short(key: str, keys: Sequence[str]) -> str:
+    """The shortest dotted suffix of ``key`` that no other key of ``keys`` ends with."""
+    parts = key.split(".")
+    for n in range(1, len(parts) + 1):
+        tail = ".".join(parts[-n:])
+        if not any(k != key and (k == tail or k.endswith("." + tail)) for k in keys):
+            return tail
+    return key
+
+
+def _spell(value: Any) -> str:
+    """A grid value as the report shows it (TOML spelling, strings without quotes)."""
+    if isinstance(value, str):
+        return value
+    return override("v", value).split("=", 1)[1]
+
+
+def check_grid(table: Mapping[str, Any]) -> tuple[tuple[str, tuple[Any, ...]], ...]:
+    """Validate a ``[grid]`` table against the config schema; (key, values) in file order.
+
+    Raises :class:`GridError` naming the key: not a list, an empty or repeating list, a key
+    set per run, an unknown key or a value of the wrong type (the config loader decides).
+    """
+    if not isinstance(table, Mapping) or not table:
+        raise GridError("the [grid] table is missing or empty")
+    out = []
+    for key, values in table.items():
+        if isinstance(values, Mapping):
+            raise GridError(f"grid key '{key}': write the full dotted key in quotes, e.g. "
+                            f"\"{key}.name\" = [...], not a sub-table")
+        if not isinstance(values, list):
+            raise GridError(f"grid key '{key}': expected a list of values, got {values!r}")
+        if not values:
+            raise GridError(f"grid key '{key}': the list of values is empty")
+        if key in PER_RUN:
+            raise GridError(f"grid key '{key}': set per run by the experiment, cannot vary")
+        spelled = [override(key, v) for v in values]
+        if len(set(spelled)) != len(spelled):
+            raise GridError(f"grid key '{key}': values repeat: {values}")
+        for text in spelled:
+            try:
+                load_config(None, [text])
+            except ConfigError as exc:
+                raise GridError(f"grid key '{key}': {exc}") from None
+        out.append((key, tuple(values)))
+    return tuple(out)
+
+
+def sweep(table: Mapping[str, Any], name: str = "sweep", description: str = "") -> Experiment:
+    """The full factorial of a ``[grid]`` table as an Experiment (conditions in grid order:
+    the last key varies fastest). Raises :class:`GridError` for a bad grid."""
+    grid_keys = check_grid(table)
+    keys = [k for k, _ in grid_keys]
+    short = {k: _short(k, keys) for k in keys}
+    conds = []
+    for i, combo in enumerate(itertools.product(*(vals for _, vals in grid_keys))):
+        levels = tuple(zip(keys, combo, strict=True))
+        label = ", ".join(f"{short[k]}={_spell(v)}" for k, v in levels)
+        slug = f"c{i:02d}-" + "_".join(_spell(v) for v in combo)
+        conds.append(Condition(label, _SLUG.sub("_", slug)[:NAME_MAX], label,
+                               tuple(override(k, v) for k, v in levels), levels))
+    safe = _SLUG.sub("_", name)[:NAME_MAX] or "sweep"
+    text = description or ("Factorial sweep of " + " x ".join(
+        f"{k} in {{{', '.join(_spell(v) for v in vals)}}}" for k, vals in grid_keys))
+    return Experiment(safe, text, ", ".join(keys), (), tuple(conds), (), {}, grid_keys)
+
+
+def load_grid(path: str | Path) -> Experiment:
+    """The sweep of the TOML file ``path``: a ``[grid]`` table, optional ``name`` and
+    ``description`` (the name defaults to ``sweep-<file stem>``)."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise GridError(f"grid file {p} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise GridError(f"{p}: not valid TOML: {exc}") from None
+    extra = sorted(set(data) - _GRID_FILE_KEYS)
+    if extra:
+        raise GridError(f"{p}: unknown top-level key '{extra[0]}' (known: "
+                        f"{', '.join(sorted(_GRID_FILE_KEYS))})")
+    try:
+        return sweep(data.get("grid", {}), str(data.get("name", f"sweep-{p.stem}")),
+                     str(data.get("description", "")))
+    except GridError as exc:
+        raise GridError(f"{p}: {exc}") from None

@@ -40,6 +40,9 @@ def make_record(spec: RunSpec, status: str, run_dir: Path | str, wall_s: float,
     rec: dict[str, Any] = {"experiment": spec.experiment, "condition": spec.condition,
                            "value": spec.value, "seed": spec.seed, "status": status,
                            "error": error, "run_dir": str(run_dir), "wall_s": round(wall_s, 3)}
+    # A sweep's factor levels, one column per grid key, so runs.csv can be cut by factor.
+    rec.update({f"grid.{k}": (json.dumps(v) if isinstance(v, list | tuple) else v)
+                for k, v in spec.levels})
     if results is not None:
         rec.update({k: v for k, v in flatten(results).items() if k not in FIRST})
     if derived:

@@ -11,8 +11,9 @@ from typing import Any
 import numpy as np
 
 from rant.analysis import figures, stats
+from rant.experiments import timelines as tl
 from rant.experiments.definitions import Experiment
-from rant.experiments.hypotheses import Verdict, evaluate
+from rant.experiments.hypotheses import Analysis, Verdict, describe, evaluate
 from rant.experiments.records import number
 
 Record = Mapping[str, Any]
@@ -36,7 +37,6 @@ ROWS = (
     Row("metrics.accuracy", "Accuracy (whole world, %)", 100),
     Row("metrics.blobs_detected", "Blobs detected (>= 1 cell, of 4)", 1, 2),
     Row("hotspots_found", "Hotspots validated (BULLSEYE)", 1, 2),
-    Row("time_to_stop_all_s", "Time to STOP_ALL (s), runs that stopped", 1, 0),
     Row("metrics.blob_cells", "Blob cells (total)", 1, 0),
     Row("metrics.blob_cells_covered", "Blob cells covered", 1, 0),
     Row("metrics.covered_cells", "Covered cells (any)", 1, 0),
@@ -52,6 +52,9 @@ ROWS = (
     Row("robots_lost.count", "Robots lost", 1, 2),
     Row("wall_time_s", "Wall time per run (s)", 1, 1),
 )
+CURVE_ROWS = ("metrics.world_coverage", "metrics.blob_recall", "metrics.precision", "metrics.f1",
+              "metrics.blobs_detected", "hotspots_found", "metrics.redundancy",
+              "localisation.mae_m")
 BAR_ROWS = ("metrics.world_coverage", "metrics.blob_recall", "metrics.f1",
             "metrics.redundancy", "localisation.mae_m")
 
@@ -99,16 +102,64 @@ def table(exp: Experiment, records: Sequence[Record]) -> list[str]:
             counts.append("1 run")
             stops.append("yes" if "time_to_stop_all_s" in exp.paper[c.label] else "no")
     lines += ["| " + " | ".join(counts) + " |", "| " + " | ".join(stops) + " |"]
-    return lines
+    return lines + stop_all_rows(exp, records)
+
+
+def _fmt_s(v: float) -> str:
+    return "--" if math.isnan(v) else ("inf" if math.isinf(v) else f"{v:.0f}")
+
+
+def survival(exp: Experiment, records: Sequence[Record]) -> dict[str, stats.Survival]:
+    """Kaplan-Meier of the time to STOP_ALL per condition, censored at each run's end.
+
+    The horizon of the restricted mean is the shortest of the conditions' longest runs
+    (normally ``run.duration_s``), so every condition's curve is known up to it.
+    """
+    per = {}
+    for c in exp.conditions:
+        ok = _ok(records, c.label)
+        stop = [number(r, "time_to_stop_all_s") for r in ok]
+        per[c.label] = ([s if not math.isnan(s) else number(r, "sim_time_s")
+                         for s, r in zip(stop, ok, strict=True)],
+                        [not math.isnan(s) for s in stop])
+    ends = [max((t for t in times if not math.isnan(t)), default=math.nan)
+            for times, _ in per.values() if times]
+    horizon = min((e for e in ends if not math.isnan(e)), default=math.nan)
+    return {label: stats.kaplan_meier(times, events, horizon)
+            for label, (times, events) in per.items()}
+
+
+def stop_all_rows(exp: Experiment, records: Sequence[Record]) -> list[str]:
+    """Time to STOP_ALL as censored data: KM median [95 % CI] and restricted mean rows."""
+    km = survival(exp, records)
+    has_paper = {c.label for c in exp.conditions if exp.paper.get(c.label)}
+    med, rmst = ["Time to STOP_ALL (s), Kaplan-Meier median [95 % CI]"], [""]
+    horizon = next((k.horizon for k in km.values() if not math.isnan(k.horizon)), math.nan)
+    rmst[0] = f"Time to STOP_ALL (s), restricted mean to {_fmt_s(horizon)} s"
+    for c in exp.conditions:
+        k = km[c.label]
+        if k.n == 0:
+            med.append("--")
+            rmst.append("--")
+        else:
+            med.append(("not reached" if math.isnan(k.median) else _fmt_s(k.median))
+                       + (f" [{_fmt_s(k.lo)}, {_fmt_s(k.hi)}]" if k.events else ""))
+            rmst.append(_fmt_s(k.rmst))
+        if c.label in has_paper:
+            p = exp.paper[c.label].get("time_to_stop_all_s")
+            med.append("--" if p is None else f"{p:.0f}")
+            rmst.append("--")
+    return ["| " + " | ".join(med) + " |", "| " + " | ".join(rmst) + " |"]
 
 
 def verdict_lines(verdicts: Sequence[Verdict]) -> list[str]:
-    """Markdown for each hypothesis: held / not held / undecided, statistic and p."""
+    """Markdown for each hypothesis: held / not held / undecided, then per test the test,
+    statistic, p raw and Holm-adjusted, effect size and number of pairs."""
     out = []
     for v in verdicts:
         word = {True: "**held**", False: "**not held**", None: "**undecided** (too few runs)"}
-        out += [f"- **{v.name}** {word[v.held]}: {v.claim}", f"  - test: {v.method}",
-                f"  - result: {v.line()}"]
+        out += [f"- **{v.name}** {word[v.held]}: {v.claim}", f"  - test: {v.method}"]
+        out += [f"  - {label}: {describe(t)}" for label, t in v.tests]
     return out
 
 
@@ -150,23 +201,86 @@ def make_figures(exp: Experiment, records: Sequence[Record], out: Path) -> list[
     return made
 
 
+def at_tables(exp: Experiment, records: Sequence[Record],
+              timelines: Mapping[tuple[str, int], Mapping[str, np.ndarray]],
+              at: Sequence[float]) -> list[str]:
+    """Per mission time of ``at``: every timeline metric per condition, mean [95 % CI]."""
+    runs = tl.by_condition(timelines, [c.label for c in exp.conditions], records)
+    cols = set().union(*(r.keys() for rs in runs.values() for r in rs))
+    rows = [row for row in ROWS if row.key in cols]
+    lines: list[str] = []
+    for t in at:
+        lines += [f"### At {t:g} s of mission time", "",
+                  "| Metric | " + " | ".join(c.label for c in exp.conditions) + " |",
+                  "|" + "---|" * (len(exp.conditions) + 1)]
+        for row in rows:
+            lines.append(f"| {row.label} | " + " | ".join(
+                cell(tl.at_values(runs[c.label], row.key, t), row)
+                for c in exp.conditions) + " |")
+        lines.append("| Runs with a timeline (of them ended before t) | " + " | ".join(
+            f"{len(runs[c.label])} ({tl.ended_by(runs[c.label], t)})"
+            for c in exp.conditions) + " |")
+        lines.append("")
+    return lines
+
+
+def timeline_figures(exp: Experiment, records: Sequence[Record],
+                     timelines: Mapping[tuple[str, int], Mapping[str, np.ndarray]],
+                     out: Path, at: Sequence[float]) -> list[Path]:
+    """Metric-versus-time curves per condition with 95 % bands (one PNG per metric)."""
+    from rant.analysis.timeline_figures import metric_curves
+
+    runs = tl.by_condition(timelines, [c.label for c in exp.conditions], records)
+    made = []
+    for key in CURVE_ROWS:
+        row = next(r for r in ROWS if r.key == key)
+        path = metric_curves(row.label, key, runs, out / f"timeline_{key.split('.')[-1]}.png",
+                             row.scale, at)
+        if path is not None:
+            made.append(path)
+    return made
+
+
 def write_report(exp: Experiment, records: Sequence[Record], out: Path,
-                 seeds: Sequence[int], plots: bool = True) -> Path:
-    """Write ``out/report.md`` (and ``out/figures/*.png`` when ``plots``); returns its path."""
+                 seeds: Sequence[int], plots: bool = True, analysis: Analysis | None = None,
+                 at: Sequence[float] = ()) -> Path:
+    """Write ``out/report.md`` (and ``out/figures/*.png`` when ``plots``); returns its path.
+
+    ``analysis`` holds the levels and margin of the tests (default: the config defaults);
+    ``at`` the mission times (s) at which every metric is also tabulated, from the runs'
+    timelines (collected into ``out/timelines.csv``).
+    """
+    an = analysis or Analysis.from_config()
     sizes = [int(c.value) for c in exp.conditions] if exp.name == "team-size" else []
-    verdicts = evaluate(exp.name, records, sizes)
+    verdicts = evaluate(exp.name, records, sizes, an)
     failed = [r for r in records if r["status"] != "ok"]
+    tl.collect(records, out)
+    timelines = tl.load(out)
     made = make_figures(exp, records, out / "figures") if plots else []
+    if plots and timelines:
+        made += timeline_figures(exp, records, timelines, out / "figures", at)
     lines = [f"# Experiment {exp.name}", "", exp.description + ".", "",
              f"{len(records)} runs: {len(exp.conditions)} conditions x {len(seeds)} seeds "
              f"({', '.join(map(str, seeds))}); {len(failed)} failed. Cells: mean "
              "[95 % confidence interval, Student t] over the runs that completed; 'paper' is "
-             "the paper's single run where it reports one.", "", *table(exp, records), ""]
+             "the paper's single run where it reports one. Time to STOP_ALL is censored at "
+             "the end of the runs that never reached it (Kaplan-Meier).", "",
+             "## At the end of each run (STOP_ALL or time limit)", "",
+             *table(exp, records), ""]
+    if at:
+        lines += ["## At fixed mission times", "",
+                  "From each run's metrics_timeline.csv: the last map snapshot at or before "
+                  "t; a run that ended before t counts with its end state." if timelines else
+                  "No run of this experiment left a metrics timeline (maps_timeline.npz).", ""]
+        if timelines:
+            lines += at_tables(exp, records, timelines, at)
     if verdicts:
-        lines += ["## Hypotheses (alpha = 0.05, over seeds)", "", *verdict_lines(verdicts), ""]
+        n_tests = sum(len(v.tests) for v in verdicts)
+        lines += [f"## Hypotheses (alpha = {an.alpha:g} family-wise: Holm over the {n_tests} "
+                  "tests of this report; paired by seed)", "", *verdict_lines(verdicts), ""]
     else:
         lines += ["## Hypotheses", "", "This experiment is descriptive: the paper states no "
-                  "hypothesis for it." if exp.name == "weather" else
+                  "hypothesis for it." if exp.name == "weather" or exp.grid else
                   "Not enough conditions to test the hypotheses.", ""]
     if failed:
         lines += ["## Failed runs", "", "| run | error |", "|---|---|"]

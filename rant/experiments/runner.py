@@ -9,6 +9,7 @@ injected instead (tests, or :class:`InProcessExecutor` for debugging with a debu
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -20,12 +21,15 @@ import uuid
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from rant.analysis.rundata import load_run, mode_fraction
-from rant.experiments.definitions import RunSpec
+from rant.experiments.definitions import Experiment, RunSpec
 from rant.experiments.records import make_record, write_csv
 from rant.experiments.worker import DEFAULT_RUN_FN, resolve
+
+if TYPE_CHECKING:
+    from rant.experiments.hypotheses import Analysis
 
 Execute = Callable[[RunSpec, Path], dict[str, Any]]
 KILL_GRACE_S = 20.0  # s (wall) a timed-out run gets to stop its processes before SIGKILL
@@ -216,26 +220,32 @@ def kept_records(out_dir: Path, specs: Sequence[RunSpec]) -> dict[str, dict[str,
             if r.get("status") == "ok" and Path(str(r["run_dir"])).name in names}
 
 
-def run_experiment(name: str, seeds: Sequence[int], out_dir: Path, jobs: int = 1,
+def run_experiment(name: str | Experiment, seeds: Sequence[int], out_dir: Path, jobs: int = 1,
                    overrides: Sequence[str] = (), robots: Sequence[int] | None = None,
                    execute: Execute | None = None, progress: TextIO | None = sys.stderr,
                    plots: bool = True, retry_failed: bool = False,
+                   analysis: Analysis | None = None, at: Sequence[float] = (),
                    ) -> tuple[list[dict[str, Any]], Path]:
     """Grid, run, then write runs.csv, report.md and figures under ``out_dir``.
 
-    Returns the records and the report's path. ``execute`` defaults to a
-    :class:`SubprocessExecutor` calling ``rant.analysis.mission.run_mission``. ``retry_failed``
-    keeps the runs ``out_dir/runs.csv`` already has as ok and runs only the others.
+    ``name`` is a named study or an :class:`Experiment` (a sweep). Returns the records and
+    the report's path. ``execute`` defaults to a :class:`SubprocessExecutor` calling
+    ``rant.analysis.mission.run_mission``. ``retry_failed`` keeps the runs
+    ``out_dir/runs.csv`` already has as ok and runs only the others. ``analysis`` and ``at``
+    go to :func:`rant.experiments.report.write_report` (and into experiment.json).
     """
     from rant.experiments.definitions import experiment, grid
     from rant.experiments.report import write_report
 
-    specs = grid(name, seeds, overrides, robots)
-    exp = experiment(name, robots)
+    exp = name if isinstance(name, Experiment) else experiment(name, robots)
+    specs = grid(exp, seeds, overrides)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "experiment.json").write_text(json.dumps(
-        {"experiment": name, "seeds": list(seeds), "overrides": list(overrides),
+        {"experiment": exp.name, "seeds": list(seeds), "overrides": list(overrides),
          "robots": list(robots) if robots else None, "jobs": jobs,
+         "grid": {k: list(v) for k, v in exp.grid} or None,
+         "description": exp.description if exp.grid else None,
+         "at": list(at), "analysis": dataclasses.asdict(analysis) if analysis else None,
          "runs": [s.name for s in specs]}, indent=1), encoding="utf-8")
     kept = kept_records(out_dir, specs) if retry_failed else {}
     todo = [s for s in specs if s.name not in kept]
@@ -244,4 +254,4 @@ def run_experiment(name: str, seeds: Sequence[int], out_dir: Path, jobs: int = 1
     by_name = {**kept, **{Path(str(k)).name: v for k, v in fresh.items()}}
     records = [by_name[s.name] for s in specs if s.name in by_name]
     write_csv(records, out_dir / "runs.csv")
-    return records, write_report(exp, records, out_dir, seeds, plots)
+    return records, write_report(exp, records, out_dir, seeds, plots, analysis, at)
