@@ -21,3 +21,15 @@ def run(cfg: Any, quiet: bool = True) -> dict[str, Any]:
     res = results_dict(cfg.run.robots, cfg.run.seed)
     write_run(Path(cfg.run.out), cfg.run.robots, cfg.run.seed, ticks=50, results=res)
     return res
+
+
+def run_with_timeline(cfg: Any, quiet: bool = True) -> dict[str, Any]:
+    """A synthetic run folder with maps_timeline.npz, evaluated like a real run (so it has
+    metrics_timeline.csv and its results match its maps)."""
+    from rant.analysis.evaluate import evaluate_run
+
+    out = Path(cfg.run.out)
+    write_run(out, cfg.run.robots, cfg.run.seed, ticks=60, timeline_period=20)
+    res = results_dict(cfg.run.robots, cfg.run.seed)
+    res.update(evaluate_run(out))
+    return res

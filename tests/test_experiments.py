@@ -190,3 +190,121 @@ def test_retry_failed_reruns_only_the_failed_runs(tmp_path: Path) -> None:
     assert [Path(str(r["run_dir"])).name for r in records] == [
         "on-s001", "on-s002", "on-s003", "off-s001", "off-s002", "off-s003"]
     assert len(read_csv(tmp_path / "runs.csv")) == 6
+
+
+# --------------------------------------------------------------------------- sweeps
+
+GRID = {"run.robots": [1, 3], "supervisor.block_radius_m": [0.4, 0.8]}
+
+
+def test_sweep_is_the_full_factorial() -> None:
+    from rant.experiments.definitions import sweep
+
+    exp = sweep(GRID, "ablation")
+    assert [c.label for c in exp.conditions] == [
+        "robots=1, block_radius_m=0.4", "robots=1, block_radius_m=0.8",
+        "robots=3, block_radius_m=0.4", "robots=3, block_radius_m=0.8"]
+    specs = grid(exp, [5, 6])
+    assert len(specs) == 8 and len({s.name for s in specs}) == 8
+    cfgs = [load_config(None, s.overrides) for s in specs]
+    assert {(c.run.robots, c.supervisor.block_radius_m, c.run.seed) for c in cfgs} == {
+        (n, r, s) for n in (1, 3) for r in (0.4, 0.8) for s in (5, 6)}
+    with pytest.raises(ValueError, match="varies"):
+        grid(exp, [1], ["supervisor.block_radius_m=1.0"])
+    # keys that share a last part are told apart by one more part
+    two = sweep({"weather.fog.speed_factor": [0.5], "weather.rain.speed_factor": [0.4]})
+    assert two.conditions[0].label == "fog.speed_factor=0.5, rain.speed_factor=0.4"
+
+
+@pytest.mark.parametrize(("table", "key", "why"), [
+    ({"run.bogus": [1]}, "run.bogus", "unknown key"),
+    ({"run.robots": [1, 2.5]}, "run.robots", "integer"),
+    ({"run.coordination": ["yes"]}, "run.coordination", "true or false"),
+    ({"run.robots": []}, "run.robots", "empty"),
+    ({"run.robots": 3}, "run.robots", "list"),
+    ({"run.seed": [1, 2]}, "run.seed", "per run"),
+    ({"run.robots": [1, 1]}, "run.robots", "repeat"),
+])
+def test_bad_grids_exit_2_naming_the_key(tmp_path: Path, table: dict[str, Any], key: str,
+                                         why: str, capsys: pytest.CaptureFixture[str]) -> None:
+    import tomli_w
+
+    from rant.app.rant_cmd import main
+
+    path = tmp_path / "grid.toml"
+    path.write_text(tomli_w.dumps({"grid": table}), encoding="utf-8")
+    with pytest.raises(SystemExit) as exc:
+        main(["experiment", "sweep", "--grid", str(path), "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"'{key}'" in err and why in err
+    assert not (tmp_path / "out").exists()  # refused before any run
+
+
+def test_cli_sweep_flags_exit_2(tmp_path: Path) -> None:
+    from rant.app.rant_cmd import main
+
+    path = tmp_path / "g.toml"
+    path.write_text('[grid]\n"run.robots" = [1]\n', encoding="utf-8")
+    for argv in (["experiment", "sweep"], ["experiment", "weather", "--grid", str(path)],
+                 ["experiment", "sweep", "--grid", str(tmp_path / "none.toml")],
+                 ["experiment", "weather", "--at", "0"], ["experiment", "weather", "--at", "x"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2, argv
+
+
+def test_sweep_2x2_gives_4_recorded_runs_with_timelines(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A 2 x 2 grid through the subprocess runner: 4 runs, report, at-time tables, curves;
+    the report rebuilds from runs.csv and timelines.csv once the run folders are gone."""
+    import shutil
+
+    from rant.app.rant_cmd import main
+    from rant.experiments.definitions import sweep
+
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get(
+        "PYTHONPATH", "")]))
+    exp = sweep(GRID, "sweep-test")
+    ex = SubprocessExecutor(run_fn="fake_missions:run_with_timeline", timeout_s=60.0)
+    records, report = run_experiment(exp, [1], tmp_path, jobs=2, execute=ex, progress=None,
+                                     at=[1.0])
+    assert [r["status"] for r in records] == ["ok"] * 4
+    rows = read_csv(tmp_path / "runs.csv")
+    assert len(rows) == 4
+    assert [(r["grid.run.robots"], r["grid.supervisor.block_radius_m"]) for r in rows] == [
+        (1, 0.4), (1, 0.8), (3, 0.4), (3, 0.8)]
+    assert all((Path(str(r["run_dir"])) / "metrics_timeline.csv").exists() for r in rows)
+    text = report.read_text()
+    assert "### At 1 s of mission time" in text and "| robots=3, block_radius_m=0.8 |" in text
+    assert "A sweep is descriptive" in text
+    assert (tmp_path / "figures" / "timeline_world_coverage.png").exists()
+    assert (tmp_path / "timelines.csv").exists()
+    at_table = text.split("### At 1 s")[1].split("\n\n")[0]
+
+    shutil.rmtree(tmp_path / "runs")
+    (tmp_path / "report.md").unlink()
+    assert main(["report", str(tmp_path), "--no-plots"]) == 0
+    assert (tmp_path / "report.md").read_text().split("### At 1 s")[1].split("\n\n")[0] \
+        == at_table
+
+
+def test_retry_failed_works_for_sweeps(tmp_path: Path) -> None:
+    from rant.experiments.definitions import sweep
+
+    exp = sweep({"run.robots": [1, 3]}, "retry")
+    calls: list[str] = []
+
+    def flaky(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
+        calls.append(spec.name)
+        if spec.condition == "robots=3" and len(calls) <= 2:
+            raise RuntimeError("first time unlucky")
+        res = results_dict(int(dict(spec.levels)["run.robots"]), spec.seed)
+        write_run(run_dir, robots=1, seed=spec.seed, ticks=20, results=res)
+        return res
+
+    run_experiment(exp, [1], tmp_path, execute=flaky, progress=None, plots=False)
+    records, _ = run_experiment(exp, [1], tmp_path, execute=flaky, progress=None,
+                                plots=False, retry_failed=True)
+    assert calls == ["c00-1-s001", "c01-3-s001", "c01-3-s001"]
+    assert [r["status"] for r in records] == ["ok", "ok"]

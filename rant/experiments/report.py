@@ -279,9 +279,11 @@ def write_report(exp: Experiment, records: Sequence[Record], out: Path,
         lines += [f"## Hypotheses (alpha = {an.alpha:g} family-wise: Holm over the {n_tests} "
                   "tests of this report; paired by seed)", "", *verdict_lines(verdicts), ""]
     else:
-        lines += ["## Hypotheses", "", "This experiment is descriptive: the paper states no "
-                  "hypothesis for it." if exp.name == "weather" or exp.grid else
-                  "Not enough conditions to test the hypotheses.", ""]
+        why = ("A sweep is descriptive: it tests no hypothesis (compare its cells in the "
+               "tables and curves)." if exp.grid else
+               "This experiment is descriptive: the paper states no hypothesis for it."
+               if exp.name == "weather" else "Not enough conditions to test the hypotheses.")
+        lines += ["## Hypotheses", "", why, ""]
     if failed:
         lines += ["## Failed runs", "", "| run | error |", "|---|---|"]
         lines += [f"| {Path(str(r['run_dir'])).name} | {str(r['error'])[:200]} |"
