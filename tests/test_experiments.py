@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from synthetic_run import results_dict, write_run
 
@@ -308,3 +309,88 @@ def test_retry_failed_works_for_sweeps(tmp_path: Path) -> None:
                                 plots=False, retry_failed=True)
     assert calls == ["c00-1-s001", "c01-3-s001", "c01-3-s001"]
     assert [r["status"] for r in records] == ["ok", "ok"]
+
+
+@pytest.mark.slow
+def test_sweep_of_real_missions(tmp_path: Path) -> None:
+    """One real tiny run through `rant experiment sweep`: recorded, reported; where the
+    supervisor left a maps timeline, the run's metrics_timeline.csv ends at results.json."""
+    import json
+
+    from rant.app.rant_cmd import main
+
+    path = tmp_path / "grid.toml"
+    path.write_text('[grid]\n"supervisor.block_radius_m" = [0.8]\n', encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["experiment", "sweep", "--grid", str(path), "--seeds", "1", "--jobs", "1",
+                 "--duration", "4", "--set", "run.robots=2", "--no-plots", "--at", "2",
+                 "--out", str(out)]) == 0
+    (row,) = read_csv(out / "runs.csv")
+    assert row["status"] == "ok" and row["grid.supervisor.block_radius_m"] == 0.8
+    run = Path(str(row["run_dir"]))
+    res = json.loads((run / "results.json").read_text())
+    assert res["metrics"]["samples"] > 0 and row["metrics.samples"] == res["metrics"]["samples"]
+    assert "## At fixed mission times" in (out / "report.md").read_text()
+    if (run / "maps_timeline.npz").exists():
+        from rant.analysis.timeline import read_timeline
+
+        cols = read_timeline(run / "metrics_timeline.csv")
+        for key, value in res["metrics"].items():
+            last = cols[f"metrics.{key}"][-1]
+            assert (value is None and np.isnan(last)) or last == value, key
+
+
+def _coordination_records(recall_loss: float, stops: dict[str, list[float | None]]
+                          ) -> list[dict[str, Any]]:
+    recs = []
+    for cond in ("on", "off"):
+        for s in range(1, 11):
+            jitter = 0.01 * ((s * 7) % 5)
+            on = cond == "on"
+            stop = stops[cond][s - 1]
+            res = results_dict(5, s, {"redundancy": (0.3 if on else 0.5) + jitter,
+                                      "blob_recall": 0.7 + jitter - recall_loss * on,
+                                      "blobs_detected": 4},
+                               time_to_stop_all_s=stop, sim_time_s=stop or 600.0,
+                               stop_reason="all_hotspots" if stop else "time_limit")
+            recs.append({"condition": cond, "value": cond, "seed": s, "status": "ok",
+                         **flatten(res)})
+    return recs
+
+
+NEVER: list[float | None] = [None] * 10
+
+
+def test_h3b_non_inferiority_and_holm() -> None:
+    h3a, h3b = evaluate("coordination", _coordination_records(0.01, {"on": NEVER,
+                                                                     "off": NEVER}))
+    assert h3a.held is True and h3b.held is True
+    assert all(t.p_adjusted >= t.p for v in (h3a, h3b) for _, t in v.tests)
+    assert {t.n for v in (h3a, h3b) for _, t in v.tests} == {10}
+    _, worse = evaluate("coordination", _coordination_records(0.10, {"on": NEVER,
+                                                                     "off": NEVER}))
+    assert worse.held is False  # a 10-point loss is outside the 5-point margin
+    from rant.experiments.hypotheses import Analysis
+
+    wide = Analysis(0.05, 0.05, 0.15, 4)
+    assert evaluate("coordination", _coordination_records(0.10, {"on": NEVER, "off": NEVER}),
+                    analysis=wide)[1].held is True
+
+
+def test_report_treats_time_to_stop_all_as_censored(tmp_path: Path) -> None:
+    from rant.experiments.definitions import experiment
+    from rant.experiments.report import write_report
+
+    # on: 6 of 10 runs stop, at 100..350 s; off: none. The mean of the stopped runs would
+    # say 'on' needs 225 s. Kaplan-Meier: S = 0.9 ... 0.4 after each stop; the median is the
+    # first time S < 0.5 (statsmodels' convention, as SAS's): 350 s.
+    on: list[float | None] = [100.0, 150.0, 200.0, 250.0, 300.0, 350.0, None, None, None, None]
+    recs = _coordination_records(0.0, {"on": on, "off": NEVER})
+    text = write_report(experiment("coordination"), recs, tmp_path, list(range(1, 11)),
+                        plots=False).read_text()
+    median = next(ln for ln in text.splitlines() if "Kaplan-Meier median" in ln)
+    rmst = next(ln for ln in text.splitlines() if "restricted mean to 600 s" in ln)
+    assert median.split(" | ")[1].startswith("350 [100, ") and "not reached" in median
+    # RMST(on) = 100 + 0.9*50 + 0.8*50 + 0.7*50 + 0.6*50 + 0.5*50 + 0.4*250 = 375
+    assert rmst.split(" | ")[1] == "375" and rmst.split(" | ")[3] == "600"
+    assert "p_Holm" in text and ("rank-biserial r" in text or "Cohen's d_z" in text)

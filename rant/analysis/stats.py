@@ -157,8 +157,9 @@ def rank_biserial(d: np.ndarray) -> float:
     return float((ranks[nz > 0].sum() - ranks[nz < 0].sum()) / ranks.sum())
 
 
-def paired(a: Sequence[float], b: Sequence[float], alternative: Alternative = "two-sided",
-           null_diff: float = 0.0, normality_alpha: float = 0.05) -> TestResult:
+def paired(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray,
+           alternative: Alternative = "two-sided", null_diff: float = 0.0,
+           normality_alpha: float = 0.05) -> TestResult:
     """Paired test of the differences a - b against ``null_diff`` (pairs given in order).
 
     The test is chosen on the differences: the paired t-test (effect Cohen's d_z) when there
@@ -239,7 +240,7 @@ def holm(results: Sequence[TestResult]) -> list[TestResult]:
 class Survival:
     """Kaplan-Meier summary of times to an event, censored at each run's end.
 
-    ``median`` (NaN when the curve never falls to 0.5 before the last time: not reached)
+    ``median`` = first time S(t) < 0.5 (statsmodels' convention, as SAS's; NaN when not reached)
     with its Brookmeyer-Crowley 95 % interval (``hi`` inf when open), and the restricted
     mean ``rmst`` = area under the curve from 0 to ``horizon``.
     """

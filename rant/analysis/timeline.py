@@ -10,7 +10,7 @@ stopped changes no map any more. Before the first snapshot the value is NaN.
 from __future__ import annotations
 
 import csv
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ def read_timeline(path: Path) -> dict[str, np.ndarray]:
             for k in rows[0]}
 
 
-def values_at(columns: dict[str, np.ndarray], key: str,
+def values_at(columns: Mapping[str, np.ndarray], key: str,
               times: Sequence[float] | np.ndarray) -> np.ndarray:
     """``key`` at each mission time of ``times`` (last snapshot at or before it; NaN when
     the timeline has no such column or no snapshot yet)."""
@@ -43,6 +43,6 @@ def values_at(columns: dict[str, np.ndarray], key: str,
     return out.astype(float)
 
 
-def value_at(columns: dict[str, np.ndarray], key: str, time_s: float) -> float:
+def value_at(columns: Mapping[str, np.ndarray], key: str, time_s: float) -> float:
     """``key`` at mission time ``time_s`` (see :func:`values_at`)."""
     return float(values_at(columns, key, [time_s])[0])
