@@ -394,3 +394,15 @@ def test_report_treats_time_to_stop_all_as_censored(tmp_path: Path) -> None:
     # RMST(on) = 100 + 0.9*50 + 0.8*50 + 0.7*50 + 0.6*50 + 0.5*50 + 0.4*250 = 375
     assert rmst.split(" | ")[1] == "375" and rmst.split(" | ")[3] == "600"
     assert "p_Holm" in text and ("rank-biserial r" in text or "Cohen's d_z" in text)
+
+
+def test_restricted_mean_horizon_ignores_a_condition_that_always_stopped(
+        tmp_path: Path) -> None:
+    from rant.experiments.definitions import experiment
+    from rant.experiments.report import survival
+
+    on: list[float | None] = [100.0 + 10 * k for k in range(10)]  # every run stops by 190 s
+    km = survival(experiment("coordination"), _coordination_records(0.0, {"on": on,
+                                                                          "off": NEVER}))
+    assert km["on"].horizon == km["off"].horizon == 600.0
+    assert km["on"].rmst == pytest.approx(np.mean(on)) and km["off"].rmst == 600.0

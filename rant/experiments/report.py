@@ -113,7 +113,9 @@ def survival(exp: Experiment, records: Sequence[Record]) -> dict[str, stats.Surv
     """Kaplan-Meier of the time to STOP_ALL per condition, censored at each run's end.
 
     The horizon of the restricted mean is the shortest of the conditions' longest runs
-    (normally ``run.duration_s``), so every condition's curve is known up to it.
+    (normally ``run.duration_s``), so every condition's curve is known up to it; a
+    condition whose every run stopped has a curve at 0 after its last stop and sets no
+    limit (then the horizon is the longest run of all).
     """
     per = {}
     for c in exp.conditions:
@@ -122,9 +124,12 @@ def survival(exp: Experiment, records: Sequence[Record]) -> dict[str, stats.Surv
         per[c.label] = ([s if not math.isnan(s) else number(r, "sim_time_s")
                          for s, r in zip(stop, ok, strict=True)],
                         [not math.isnan(s) for s in stop])
-    ends = [max((t for t in times if not math.isnan(t)), default=math.nan)
-            for times, _ in per.values() if times]
-    horizon = min((e for e in ends if not math.isnan(e)), default=math.nan)
+    longest = [max((t for t in times if not math.isnan(t)), default=math.nan)
+               for times, _ in per.values() if times]
+    limits = [max((t for t, e in zip(times, ev, strict=True) if not math.isnan(t)),
+                  default=math.nan) for times, ev in per.values() if times and not all(ev)]
+    horizon = min((e for e in limits if not math.isnan(e)),
+                  default=max((e for e in longest if not math.isnan(e)), default=math.nan))
     return {label: stats.kaplan_meier(times, events, horizon)
             for label, (times, events) in per.items()}
 
