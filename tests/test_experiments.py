@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from synthetic_run import results_dict, write_run
 
@@ -65,29 +66,34 @@ def test_grid_refuses_bad_input() -> None:
 
 
 def _coordination_fake(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
-    """On: lower redundancy, same recall; seed 3 of 'off' fails."""
+    """On: lower redundancy, recall 1 point lower (inside the 5-point margin); seed 3 of
+    'off' fails. Seed-to-seed spread, as real runs have."""
     if spec.condition == "off" and spec.seed == 3:
         raise RuntimeError("boom: supervisor died")
     on = spec.condition == "on"
-    res = results_dict(5, spec.seed, {"redundancy": (0.3 if on else 0.6) + 0.01 * spec.seed,
-                                      "blob_recall": 0.5 + 0.01 * spec.seed})
+    wobble = 0.01 * ((spec.seed * 7) % 5) + 0.003 * on * ((spec.seed * 3) % 4)
+    res = results_dict(5, spec.seed, {"redundancy": (0.3 if on else 0.6) + wobble,
+                                      "blob_recall": 0.5 + wobble - 0.01 * on})
     write_run(run_dir, robots=2, seed=spec.seed, ticks=40, results=res)
     return res
 
 
+SEEDS8 = list(range(1, 9))  # 7 complete pairs: enough for p < 0.05 / 3 in a rank test
+
+
 def test_runner_records_failure_progress_csv_and_report(tmp_path: Path) -> None:
     err = io.StringIO()
-    records, report = run_experiment("coordination", [1, 2, 3, 4, 5], tmp_path, jobs=2,
+    records, report = run_experiment("coordination", SEEDS8, tmp_path, jobs=2,
                                      execute=_coordination_fake, progress=err)
-    assert len(records) == 10
+    assert len(records) == 16
     failed = [r for r in records if r["status"] == "failed"]
     assert len(failed) == 1 and "boom: supervisor died" in failed[0]["error"]
     lines = err.getvalue().splitlines()
-    assert len(lines) == 10 and lines[-1].startswith("[10/10]") and "ETA" in lines[0]
+    assert len(lines) == 16 and lines[-1].startswith("[16/16]") and "ETA" in lines[0]
     assert "1 failed" in lines[-1]
 
     rows = read_csv(tmp_path / "runs.csv")
-    assert len(rows) == 10 and rows[0]["condition"] == "on"
+    assert len(rows) == 16 and rows[0]["condition"] == "on"
     assert {"metrics.world_coverage", "localisation.per_robot.0.mae_m", "messages.dropped",
             "robots_lost.count", "derived.blob_mode_fraction"} <= set(rows[0])
     text = report.read_text()
@@ -185,3 +191,218 @@ def test_retry_failed_reruns_only_the_failed_runs(tmp_path: Path) -> None:
     assert [Path(str(r["run_dir"])).name for r in records] == [
         "on-s001", "on-s002", "on-s003", "off-s001", "off-s002", "off-s003"]
     assert len(read_csv(tmp_path / "runs.csv")) == 6
+
+
+# --------------------------------------------------------------------------- sweeps
+
+GRID = {"run.robots": [1, 3], "supervisor.block_radius_m": [0.4, 0.8]}
+
+
+def test_sweep_is_the_full_factorial() -> None:
+    from rant.experiments.definitions import sweep
+
+    exp = sweep(GRID, "ablation")
+    assert [c.label for c in exp.conditions] == [
+        "robots=1, block_radius_m=0.4", "robots=1, block_radius_m=0.8",
+        "robots=3, block_radius_m=0.4", "robots=3, block_radius_m=0.8"]
+    specs = grid(exp, [5, 6])
+    assert len(specs) == 8 and len({s.name for s in specs}) == 8
+    cfgs = [load_config(None, s.overrides) for s in specs]
+    assert {(c.run.robots, c.supervisor.block_radius_m, c.run.seed) for c in cfgs} == {
+        (n, r, s) for n in (1, 3) for r in (0.4, 0.8) for s in (5, 6)}
+    with pytest.raises(ValueError, match="varies"):
+        grid(exp, [1], ["supervisor.block_radius_m=1.0"])
+    # keys that share a last part are told apart by one more part
+    two = sweep({"weather.fog.speed_factor": [0.5], "weather.rain.speed_factor": [0.4]})
+    assert two.conditions[0].label == "fog.speed_factor=0.5, rain.speed_factor=0.4"
+
+
+@pytest.mark.parametrize(("table", "key", "why"), [
+    ({"run.bogus": [1]}, "run.bogus", "unknown key"),
+    ({"run.robots": [1, 2.5]}, "run.robots", "integer"),
+    ({"run.coordination": ["yes"]}, "run.coordination", "true or false"),
+    ({"run.robots": []}, "run.robots", "empty"),
+    ({"run.robots": 3}, "run.robots", "list"),
+    ({"run.seed": [1, 2]}, "run.seed", "per run"),
+    ({"run.robots": [1, 1]}, "run.robots", "repeat"),
+])
+def test_bad_grids_exit_2_naming_the_key(tmp_path: Path, table: dict[str, Any], key: str,
+                                         why: str, capsys: pytest.CaptureFixture[str]) -> None:
+    import tomli_w
+
+    from rant.app.rant_cmd import main
+
+    path = tmp_path / "grid.toml"
+    path.write_text(tomli_w.dumps({"grid": table}), encoding="utf-8")
+    with pytest.raises(SystemExit) as exc:
+        main(["experiment", "sweep", "--grid", str(path), "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"'{key}'" in err and why in err
+    assert not (tmp_path / "out").exists()  # refused before any run
+
+
+def test_cli_sweep_flags_exit_2(tmp_path: Path) -> None:
+    from rant.app.rant_cmd import main
+
+    path = tmp_path / "g.toml"
+    path.write_text('[grid]\n"run.robots" = [1]\n', encoding="utf-8")
+    for argv in (["experiment", "sweep"], ["experiment", "weather", "--grid", str(path)],
+                 ["experiment", "sweep", "--grid", str(tmp_path / "none.toml")],
+                 ["experiment", "weather", "--at", "0"], ["experiment", "weather", "--at", "x"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2, argv
+
+
+def test_sweep_2x2_gives_4_recorded_runs_with_timelines(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A 2 x 2 grid through the subprocess runner: 4 runs, report, at-time tables, curves;
+    the report rebuilds from runs.csv and timelines.csv once the run folders are gone."""
+    import shutil
+
+    from rant.app.rant_cmd import main
+    from rant.experiments.definitions import sweep
+
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get(
+        "PYTHONPATH", "")]))
+    exp = sweep(GRID, "sweep-test")
+    ex = SubprocessExecutor(run_fn="fake_missions:run_with_timeline", timeout_s=60.0)
+    records, report = run_experiment(exp, [1], tmp_path, jobs=2, execute=ex, progress=None,
+                                     at=[1.0])
+    assert [r["status"] for r in records] == ["ok"] * 4
+    rows = read_csv(tmp_path / "runs.csv")
+    assert len(rows) == 4
+    assert [(r["grid.run.robots"], r["grid.supervisor.block_radius_m"]) for r in rows] == [
+        (1, 0.4), (1, 0.8), (3, 0.4), (3, 0.8)]
+    assert all((Path(str(r["run_dir"])) / "metrics_timeline.csv").exists() for r in rows)
+    text = report.read_text()
+    assert "### At 1 s of mission time" in text and "| robots=3, block_radius_m=0.8 |" in text
+    assert "A sweep is descriptive" in text
+    assert (tmp_path / "figures" / "timeline_world_coverage.png").exists()
+    assert (tmp_path / "timelines.csv").exists()
+    at_table = text.split("### At 1 s")[1].split("\n\n")[0]
+
+    shutil.rmtree(tmp_path / "runs")
+    (tmp_path / "report.md").unlink()
+    assert main(["report", str(tmp_path), "--no-plots"]) == 0
+    assert (tmp_path / "report.md").read_text().split("### At 1 s")[1].split("\n\n")[0] \
+        == at_table
+
+
+def test_retry_failed_works_for_sweeps(tmp_path: Path) -> None:
+    from rant.experiments.definitions import sweep
+
+    exp = sweep({"run.robots": [1, 3]}, "retry")
+    calls: list[str] = []
+
+    def flaky(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
+        calls.append(spec.name)
+        if spec.condition == "robots=3" and len(calls) <= 2:
+            raise RuntimeError("first time unlucky")
+        res = results_dict(int(dict(spec.levels)["run.robots"]), spec.seed)
+        write_run(run_dir, robots=1, seed=spec.seed, ticks=20, results=res)
+        return res
+
+    run_experiment(exp, [1], tmp_path, execute=flaky, progress=None, plots=False)
+    records, _ = run_experiment(exp, [1], tmp_path, execute=flaky, progress=None,
+                                plots=False, retry_failed=True)
+    assert calls == ["c00-1-s001", "c01-3-s001", "c01-3-s001"]
+    assert [r["status"] for r in records] == ["ok", "ok"]
+
+
+@pytest.mark.slow
+def test_sweep_of_real_missions(tmp_path: Path) -> None:
+    """One real tiny run through `rant experiment sweep`: recorded, reported; where the
+    supervisor left a maps timeline, the run's metrics_timeline.csv ends at results.json."""
+    import json
+
+    from rant.app.rant_cmd import main
+
+    path = tmp_path / "grid.toml"
+    path.write_text('[grid]\n"supervisor.block_radius_m" = [0.8]\n', encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["experiment", "sweep", "--grid", str(path), "--seeds", "1", "--jobs", "1",
+                 "--duration", "4", "--set", "run.robots=2", "--no-plots", "--at", "2",
+                 "--out", str(out)]) == 0
+    (row,) = read_csv(out / "runs.csv")
+    assert row["status"] == "ok" and row["grid.supervisor.block_radius_m"] == 0.8
+    run = Path(str(row["run_dir"]))
+    res = json.loads((run / "results.json").read_text())
+    assert res["metrics"]["samples"] > 0 and row["metrics.samples"] == res["metrics"]["samples"]
+    assert "## At fixed mission times" in (out / "report.md").read_text()
+    if (run / "maps_timeline.npz").exists():
+        from rant.analysis.timeline import read_timeline
+
+        cols = read_timeline(run / "metrics_timeline.csv")
+        for key, value in res["metrics"].items():
+            last = cols[f"metrics.{key}"][-1]
+            assert (value is None and np.isnan(last)) or last == value, key
+
+
+def _coordination_records(recall_loss: float, stops: dict[str, list[float | None]]
+                          ) -> list[dict[str, Any]]:
+    recs = []
+    for cond in ("on", "off"):
+        for s in range(1, 11):
+            jitter = 0.01 * ((s * 7) % 5)
+            on = cond == "on"
+            stop = stops[cond][s - 1]
+            res = results_dict(5, s, {"redundancy": (0.3 if on else 0.5) + jitter,
+                                      "blob_recall": 0.7 + jitter - recall_loss * on,
+                                      "blobs_detected": 4},
+                               time_to_stop_all_s=stop, sim_time_s=stop or 600.0,
+                               stop_reason="all_hotspots" if stop else "time_limit")
+            recs.append({"condition": cond, "value": cond, "seed": s, "status": "ok",
+                         **flatten(res)})
+    return recs
+
+
+NEVER: list[float | None] = [None] * 10
+
+
+def test_h3b_non_inferiority_and_holm() -> None:
+    h3a, h3b = evaluate("coordination", _coordination_records(0.01, {"on": NEVER,
+                                                                     "off": NEVER}))
+    assert h3a.held is True and h3b.held is True
+    assert all(t.p_adjusted >= t.p for v in (h3a, h3b) for _, t in v.tests)
+    assert {t.n for v in (h3a, h3b) for _, t in v.tests} == {10}
+    _, worse = evaluate("coordination", _coordination_records(0.10, {"on": NEVER,
+                                                                     "off": NEVER}))
+    assert worse.held is False  # a 10-point loss is outside the 5-point margin
+    from rant.experiments.hypotheses import Analysis
+
+    wide = Analysis(0.05, 0.05, 0.15, 4)
+    assert evaluate("coordination", _coordination_records(0.10, {"on": NEVER, "off": NEVER}),
+                    analysis=wide)[1].held is True
+
+
+def test_report_treats_time_to_stop_all_as_censored(tmp_path: Path) -> None:
+    from rant.experiments.definitions import experiment
+    from rant.experiments.report import write_report
+
+    # on: 6 of 10 runs stop, at 100..350 s; off: none. The mean of the stopped runs would
+    # say 'on' needs 225 s. Kaplan-Meier: S = 0.9 ... 0.4 after each stop; the median is the
+    # first time S < 0.5 (statsmodels' convention, as SAS's): 350 s.
+    on: list[float | None] = [100.0, 150.0, 200.0, 250.0, 300.0, 350.0, None, None, None, None]
+    recs = _coordination_records(0.0, {"on": on, "off": NEVER})
+    text = write_report(experiment("coordination"), recs, tmp_path, list(range(1, 11)),
+                        plots=False).read_text()
+    median = next(ln for ln in text.splitlines() if "Kaplan-Meier median" in ln)
+    rmst = next(ln for ln in text.splitlines() if "restricted mean to 600 s" in ln)
+    assert median.split(" | ")[1].startswith("350 [100, ") and "not reached" in median
+    # RMST(on) = 100 + 0.9*50 + 0.8*50 + 0.7*50 + 0.6*50 + 0.5*50 + 0.4*250 = 375
+    assert rmst.split(" | ")[1] == "375" and rmst.split(" | ")[3] == "600"
+    assert "p_Holm" in text and ("rank-biserial r" in text or "Cohen's d_z" in text)
+
+
+def test_restricted_mean_horizon_ignores_a_condition_that_always_stopped(
+        tmp_path: Path) -> None:
+    from rant.experiments.definitions import experiment
+    from rant.experiments.report import survival
+
+    on: list[float | None] = [100.0 + 10 * k for k in range(10)]  # every run stops by 190 s
+    km = survival(experiment("coordination"), _coordination_records(0.0, {"on": on,
+                                                                          "off": NEVER}))
+    assert km["on"].horizon == km["off"].horizon == 600.0
+    assert km["on"].rmst == pytest.approx(np.mean(on)) and km["off"].rmst == 600.0

@@ -14,8 +14,8 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
-from typing import cast
 from pathlib import Path
+from typing import cast
 
 from rant.core.config import Config
 from rant.core.contract import Sim
