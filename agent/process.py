@@ -15,151 +15,19 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import defaultdict
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
 
+from agent.core import AgentCore
 from rant.core import bundle
 from rant.core.config import Config
+from rant.core.contract import Mind
 from rant.core.keys import Keys
-from rant.core.messages import Codec, EnvState, Hello, RadioDown, Ready, Sensors, Stop, WheelCmd
-from rant.core.rng import stream
-from rant.net.lifecycle import begin_loop, run_dir, run_id
-from rant.net.radio import Counters, Radio, counted, put, write_stats
+from rant.core.messages import Codec, EnvState, Hello, Ready, Sensors, Stop
+from rant.net.lifecycle import WorldGoneError, run_dir, run_id
+from rant.net.radio import put, write_stats
 from rant.net.transport import Deadline, Inbound, Node, make_config
 
 log = logging.getLogger("rant.agent")
-
-READY_REPEAT_S = 0.5  # s (wall): a waiting agent repeats READY at most this often
-
-
-class Mind(Protocol):
-    """What the agent loop needs of a robot's mind (agent.brain.Brain implements it)."""
-
-    def step(self, sensors: Sensors, radio_in: list[Any], env: EnvState | None) -> Any: ...
-
-
-class WorldGoneError(RuntimeError):
-    """The world's liveliness token vanished: there is no clock any more."""
-
-
-class AgentCore:
-    """One robot's side of the clock: buffers its inputs, steps its mind when t is complete."""
-
-    def __init__(self, cfg: Config, robot: int, node: Node, mind: Mind, codec: Codec,
-                 outbox: list[bytes] | None = None) -> None:
-        """``outbox``: where a host that bundles its robots' commands collects them."""
-        if not 0 <= robot < cfg.run.robots:
-            raise ValueError(f"robot id {robot} outside 0..{cfg.run.robots - 1}")
-        self.cfg = cfg
-        self.robot = robot
-        self.mind = mind
-        self.codec = codec
-        self.keys = k = Keys(run_id(cfg))
-        self.counters = Counters()
-        self.invalid = 0
-        self.radio = Radio(cfg.active_weather.radio_loss,
-                           stream(cfg.run.seed, "agent", robot, "radio"), self.counters)
-        self.ticks: int | None = None  # next tick to handle; None until the first packet
-        self.first_tick: int | None = None
-        self.handled = 0  # ticks handled, each exactly once and in order by construction
-        self.duplicate_ticks = 0
-        self.skipped = 0  # ticks the world ran without us (partition or rejoin)
-        self.mind_s = 0.0  # wall seconds inside the mind's step, for the benchmarks
-        self.down: dict[int, list[Any]] = defaultdict(list)
-        self.pending: dict[int, Sensors] = {}
-        self.overdue: Deadline | None = None  # set while waiting for counted radio messages
-        self.key_cmd = k.cmd(robot)
-        self.key_up = k.radio_up(robot)
-        self.outbox = outbox
-        self.pub_cmd = node.publisher(self.key_cmd, express=True) if outbox is None else None
-        self.pub_up = node.publisher(self.key_up)
-        self.pub_ready = node.publisher(k.ready("agent", robot))
-
-    def _decode(self, tp: object, payload: bytes) -> Any:
-        before = self.codec.invalid
-        msg = self.codec.decode(tp, payload, self.robot)
-        self.invalid += self.codec.invalid - before
-        return msg
-
-    def accept_sensors(self, payload: bytes) -> None:
-        """Buffer a SENSORS packet (the world never sends a tick twice: count if it did)."""
-        msg = self._decode(Sensors, payload)
-        if isinstance(msg, Sensors):
-            self.accept_sensors_msg(msg)
-
-    def accept_sensors_msg(self, msg: Sensors) -> None:
-        """Buffer a decoded SENSORS packet of this robot."""
-        if (self.ticks is not None and msg.tick < self.ticks) or msg.tick in self.pending:
-            self.duplicate_ticks += 1
-        else:
-            self.pending[msg.tick] = msg
-
-    def accept_down(self, payload: bytes) -> None:
-        """Buffer a radio-down message by the tick the supervisor sent it in."""
-        msg = self._decode(RadioDown, payload)
-        if msg is not None and (self.ticks is None or msg.tick >= self.ticks - 1):
-            self.down[msg.tick].append(msg)
-
-    def ready(self) -> bool:
-        """True when tick ``ticks`` can be stepped: its packet and every counted message."""
-        if self.ticks is None:
-            if not self.pending:
-                return False
-            # A robot (re)joining a run in progress starts at the world's current tick.
-            self.ticks = self.first_tick = min(self.pending)
-        sensors = self.pending.get(self.ticks)
-        if sensors is None:
-            if self.pending and min(self.pending) > self.ticks:
-                # The world's packets arrive in order, so a later tick here means ours were
-                # never sent: we were cut off and the world dropped and re-admitted us.
-                self.skipped += min(self.pending) - self.ticks
-                self.ticks = min(self.pending)
-                return self.ready()
-            return False
-        if len(self.down.get(self.ticks - 1, ())) >= sensors.n_down:
-            self.overdue = None
-            return True
-        if self.overdue is None:
-            self.overdue = Deadline(self.cfg.clock.message_timeout_s)
-        if self.overdue.expired():
-            missing = sensors.n_down - len(self.down.get(self.ticks - 1, ()))
-            self.counters.lost_in_transit += missing
-            log.warning("robot %d tick %d: %d radio messages never arrived",
-                        self.robot, self.ticks, missing)
-            self.overdue = None
-            return True
-        return False
-
-    def step(self, env: EnvState | None) -> None:
-        """Step the mind on the complete tick and publish its outputs."""
-        assert self.ticks is not None
-        t = self.ticks
-        sensors = self.pending.pop(t)
-        begin_loop()
-        c0 = time.perf_counter()
-        out = self.mind.step(sensors, self.down.pop(t - 1, []), env)
-        self.mind_s += time.perf_counter() - c0
-        n_up = 0
-        for msg in out.radio_out:
-            n_up += self.radio.send(self.pub_up, self.key_up, msg)
-        cmd = WheelCmd(tick=t, robot=self.robot, left=float(out.left),
-                       right=float(out.right), n_up=n_up)
-        payload = counted(self.key_cmd, cmd, self.counters)  # as if on its own key, bundled or not
-        if self.outbox is None:
-            self.pub_cmd.put(payload)  # type: ignore[union-attr]
-        else:
-            self.outbox.append(payload)
-        self.ticks = t + 1
-        self.handled += 1
-
-    def stats(self) -> dict[str, object]:
-        """The robot's facts of the run."""
-        return {"role": "agent", "robot": self.robot, "ticks": self.ticks or 0,
-                "first_tick": self.first_tick, "ticks_handled": self.handled,
-                "duplicate_ticks": self.duplicate_ticks, "ticks_skipped": self.skipped,
-                "mind_s": self.mind_s,
-                **self.counters.as_dict(), "invalid": self.invalid}
 
 
 class AgentHost:
@@ -187,6 +55,7 @@ class AgentHost:
         self.world_lost: Deadline | None = None
         self.need_ready = True  # answer hellos with READY until the world admits us
         self.next_ready = 0.0
+        self.startup = Deadline(cfg.clock.startup_timeout_s)
         # Declaration order matters: data keys first, hellos last, so hearing a hello
         # implies the data subscriptions were announced before it on the same link.
         if self.host >= 0:
@@ -202,7 +71,8 @@ class AgentHost:
         for r in robots:
             node.declare_alive(k.alive("agent", r))
 
-    def _handle(self, item: Inbound) -> None:
+    def handle(self, item: Inbound) -> None:
+        """Route one inbound sample to its robot's core or the join handshake."""
         topic, _, robot = item.topic.partition("/")
         if topic == "sensors":
             self.cores[int(robot)].accept_sensors(item.payload)
@@ -210,8 +80,7 @@ class AgentHost:
         elif topic == "hsensors":
             for payload in self.codec.unbundle(item.payload):
                 msg = self.codec.decode(Sensors, payload)
-                core = self.cores.get(msg.robot) if isinstance(msg, Sensors) else None
-                if core is None:
+                if not isinstance(msg, Sensors) or (core := self.cores.get(msg.robot)) is None:
                     self.codec.invalid += msg is not None  # a robot this host does not carry
                     continue
                 core.accept_sensors_msg(msg)
@@ -230,7 +99,7 @@ class AgentHost:
                         and self.env is not None and now >= self.next_ready):
                     # READY is reliable; repeating it faster than this only floods the world
                     # while a hundred agents join.
-                    self.next_ready = now + READY_REPEAT_S
+                    self.next_ready = now + self.cfg.clock.ready_repeat_s
                     for core in self.cores.values():
                         put(core.pub_ready, "", Ready(role="agent", id=core.robot,
                                                       host=self.host))
@@ -253,27 +122,45 @@ class AgentHost:
                 log.warning("lost the world; waiting up to %.0f s for it to come back",
                             self.cfg.faults.reconnect_timeout_s)
 
+    def advance(self) -> bool:
+        """Step every robot whose tick is complete; True if any did."""
+        stepped = False
+        for core in self.cores.values():
+            while core.ready():
+                core.step(self.env)
+                stepped = True
+        if self.outbox:
+            self.pub_host_cmd.put(bundle.pack(self.outbox))  # type: ignore[union-attr]
+            self.outbox.clear()
+        return stepped
+
+    def idle(self, timed_out: bool) -> None:
+        """Timers: the world's loss past ``faults.reconnect_timeout_s``, the startup timeout."""
+        if self.world_lost is not None and self.world_lost.expired():
+            raise WorldGoneError("world disappeared")
+        if (timed_out and all(c.ticks is None for c in self.cores.values())
+                and self.startup.expired()):
+            raise TimeoutError("no tick from the world within the startup timeout")
+
+    @property
+    def finished(self) -> bool:
+        """STOP heard: the run is over."""
+        return self.stop is not None
+
+    def wait_s(self) -> float:
+        """How long the shell may block for the next sample."""
+        return self.cfg.clock.poll_s
+
     def run(self) -> None:
         """Join the run, then step every core whenever its tick is complete, until STOP."""
-        startup = Deadline(self.cfg.clock.startup_timeout_s)
-        cores = list(self.cores.values())
         while self.stop is None:
-            if self.world_lost is not None and self.world_lost.expired():
-                raise WorldGoneError("world disappeared")
-            item = self.node.next(0.5)
-            if item is None:
-                if all(c.ticks is None for c in cores) and startup.expired():
-                    raise TimeoutError("no tick from the world within the startup timeout")
-            else:
-                self._handle(item)
+            item = self.node.next(self.wait_s())
+            if item is not None:
+                self.handle(item)
                 for more in self.node.drain():
-                    self._handle(more)
-            for core in cores:
-                while core.ready():
-                    core.step(self.env)
-            if self.outbox:
-                self.pub_host_cmd.put(bundle.pack(self.outbox))  # type: ignore[union-attr]
-                self.outbox.clear()
+                    self.handle(more)
+            self.advance()
+            self.idle(item is None)
 
     def stats(self) -> dict[int, dict[str, object]]:
         """Per-robot facts of the run (codec-level invalid input is shared: counted once)."""
@@ -315,9 +202,7 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
         finally:
             wall = time.monotonic() - t0
             for r, stats in host.stats().items():
-                save = getattr(minds[r], "save", None)
-                if save is not None:
-                    save(out / f"agent_{r}")
+                minds[r].save(out / f"agent_{r}")
                 write_stats(out / "proc" / f"agent-{r}.json",
                             {**stats, "wall_time_s": wall, "hosted_with": robots,
                              "inbox_max": node.max_backlog})
