@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from agent.core import AgentCore
 from rant.core import bundle
@@ -177,13 +178,7 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
     """Run agent ``robot`` (or several robots in one process); returns an exit code."""
     robots = [robot] if isinstance(robot, int) else list(robot)
     out = run_dir(cfg)
-    if mind_factory is None:
-        from agent.brain import Brain
-
-        def mind_factory(c: Config, r: int) -> Mind:
-            return Brain(c, r, c.run.seed)
-
-    minds = {r: mind_factory(cfg, r) for r in robots}
+    minds = {r: (mind_factory or default_mind)(cfg, r) for r in robots}
     code = 0
     t0 = time.monotonic()
     name = ",".join(map(str, robots))
@@ -200,10 +195,22 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
             log.error("robot %s: %s", name, exc)
             code = 3
         finally:
-            wall = time.monotonic() - t0
-            for r, stats in host.stats().items():
-                minds[r].save(out / f"agent_{r}")
-                write_stats(out / "proc" / f"agent-{r}.json",
-                            {**stats, "wall_time_s": wall, "hosted_with": robots,
-                             "inbox_max": node.max_backlog})
+            finish(host, minds, out, time.monotonic() - t0)
     return code
+
+
+def default_mind(cfg: Config, robot: int) -> Mind:
+    """The real mind of robot ``robot`` (particle filter, FSM, belief grid)."""
+    from agent.brain import Brain
+
+    return Brain(cfg, robot, cfg.run.seed)
+
+
+def finish(host: AgentHost, minds: dict[int, Mind], out: Path, wall_time_s: float) -> None:
+    """Write each hosted robot's outputs (belief grid, estimates) and ``proc/agent-K.json``."""
+    robots = sorted(host.cores)
+    for r, stats in host.stats().items():
+        minds[r].save(out / f"agent_{r}")
+        write_stats(out / "proc" / f"agent-{r}.json",
+                    {**stats, "wall_time_s": wall_time_s, "hosted_with": robots,
+                     "inbox_max": host.node.max_backlog})

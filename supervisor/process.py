@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -218,9 +219,14 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
             log.error("supervisor: %s", exc)
             code = 4
         finally:
-            proc.inbox.journal.close()
-            proc.judge.save(out)
-            proc.timeline.save(out, proc.tick, proc.judge)
-            write_stats(out / "proc" / "supervisor.json",
-                        {**stats(proc), "wall_time_s": time.monotonic() - t0})
+            finish(proc, out, time.monotonic() - t0)
     return code
+
+
+def finish(proc: SupervisorProcess, out: Path, wall_time_s: float) -> None:
+    """Write the supervisor's outputs: maps, telemetry, hotspots, timeline, its stats."""
+    if proc.inbox.journal is not None:
+        proc.inbox.journal.close()
+    proc.judge.save(out)
+    proc.timeline.save(out, proc.tick, proc.judge)
+    write_stats(out / "proc" / "supervisor.json", {**stats(proc), "wall_time_s": wall_time_s})

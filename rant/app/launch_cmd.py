@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--radio-loss", type=float, metavar="P",
                    help="radio drop probability for the chosen weather, in [0, 1)")
     p.add_argument("--clock", choices=["lockstep", "realtime"], help="clock.mode")
+    p.add_argument("--deployment", choices=["processes", "one-process"],
+                   help="run.deployment: one OS process per role and agent (the paper's "
+                        "runtime, default) or every role in one process on one Zenoh session")
     p.add_argument("--localisation", choices=["pf", "none", "odometry", "gps", "truth"],
                    help="run.localisation (truth = oracle upper bound)")
     p.add_argument("--coordination", choices=["on", "off"], help="run.coordination")
@@ -64,7 +67,8 @@ def overrides_from(args: argparse.Namespace) -> list[str]:
     """Config overrides implied by the launcher flags (then ``--set`` ones)."""
     flags = {"robots": "run.robots", "weather": "run.weather", "seed": "run.seed",
              "duration": "run.duration_s", "out": "run.out", "run_id": "run.run_id",
-             "clock": "clock.mode", "localisation": "run.localisation"}
+             "clock": "clock.mode", "localisation": "run.localisation",
+             "deployment": "run.deployment"}
     out = [override(key, getattr(args, flag)) for flag, key in flags.items()
            if getattr(args, flag) not in (None, "")]
     if args.coordination:

@@ -41,6 +41,7 @@ class RunSection:
     run_id: str
     out: str
     agents_per_process: int
+    deployment: Literal["processes", "one-process"]
 
 
 @dataclass(frozen=True)

@@ -91,11 +91,13 @@ _LOC = {  # Section V-B: the successful 5-robot run with alpha = 0.7; PF-off log
 }
 
 DEFAULT_ROBOTS = (1, 3, 5)
-# Sweeps host a team's robots in one agent process with a bundled body link: results are
-# identical to one process per robot (tested) at about 0.6x the CPU per tick, which is
-# what bounds a sweep on two cores. ``--set run.agents_per_process=1`` restores the
-# paper's process-per-robot runtime.
-SWEEP_HOSTING = ("run.agents_per_process=5",)
+# Sweeps run each mission in the one-process deployment (every role on one Zenoh session,
+# one thread, rant.launch.oneprocess) with a team's robots on one bundled body link:
+# results are identical to one process per robot (tests/test_oneprocess.py) at a fraction
+# of the CPU per tick, which is what bounds a sweep on two cores.
+# ``--set run.deployment=processes --set run.agents_per_process=1`` restores the paper's
+# process-per-robot runtime.
+SWEEP_HOSTING = ('run.deployment="one-process"', "run.agents_per_process=5")
 _FIVE = ("run.robots=5",)
 
 

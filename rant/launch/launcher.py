@@ -106,7 +106,7 @@ class Mission:
         their group and ``faults.kill_grace_s`` more before SIGKILL.
         """
         grace, kill_grace = self.cfg.faults.stop_grace_s, self.cfg.faults.kill_grace_s
-        world = self.get("world")
+        world = self.get("world") or self.get("mission")
         if world is not None and world.alive():
             world.signal_group(signal.SIGTERM)
         elif world is not None:
@@ -179,8 +179,8 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
     codec = Codec(cfg.run.robots)
     with Node(make_config(cfg.transport, [], [topo.world_local], "observer")) as node:
         node.subscribe(keys.progress(), "progress")
-        world = mission.get("world")
-        supervisor = mission.get("supervisor")
+        world = mission.get("world") or mission.get("mission")
+        supervisor = mission.get("supervisor") or world
         assert world is not None and supervisor is not None
         started = False
         restarts = 0
@@ -219,10 +219,34 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             raise LaunchError(f"world exited with code {code}; see {world.log}")
 
 
+def _spawn_processes(mission: Mission, cfg: Config, topo: Topology,
+                     extra_connect: list[str], no_agents: bool, stream: TextIO) -> None:
+    """The paper's runtime: world, supervisor and agent hosts as OS processes of their own."""
+    mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
+    mission.supervisor_flags = ["--listen", topo.supervisor, "--connect", topo.world_local,
+                                *extra_connect]
+    mission.spawn("supervisor", "supervisor", mission.supervisor_flags)
+    agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
+                   *extra_connect]
+    if no_agents:
+        remote = ["--connect", topo.world, "--connect", topo.supervisor]
+        stream.write("world and supervisor are up; start each agent K (on any host, with"
+                     f" HOST for 0.0.0.0) with:\n  python -m agent --robot-id K "
+                     f"--config {mission.out / 'config.toml'} {' '.join(remote)}\n")
+        stream.flush()
+    else:
+        per = cfg.run.agents_per_process
+        for first in range(0, cfg.run.robots, per):
+            ids = list(range(first, min(first + per, cfg.run.robots)))
+            name = f"agent-{first}" if per == 1 else f"agents-{ids[0]}-{ids[-1]}"
+            id_flags = [a for r in ids for a in ("--robot-id", str(r))]
+            mission.spawn(name, "agent", [*id_flags, *agent_flags])
+
+
 def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = False,
            no_agents: bool = False, world_listen: str | None = None,
            connect: Sequence[str] = (), stream: TextIO | None = None) -> dict[str, Any]:
-    """Run one mission as separate OS processes; returns the results dict (also on disk).
+    """Run one mission in its deployment's processes; returns the results dict (also on disk).
 
     ``cfg`` must be resolved (:func:`resolve`). ``evaluate`` turns the run folder into the
     ``metrics`` and ``localisation`` blocks (the analysis layer's evaluator; None leaves
@@ -244,25 +268,13 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     error: str | None = None
     progress = Progress(stream, quiet, cfg.clock.progress_line_s)
     try:
-        mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
-        mission.supervisor_flags = ["--listen", topo.supervisor, "--connect", topo.world_local,
-                                    *extra_connect]
-        mission.spawn("supervisor", "supervisor", mission.supervisor_flags)
-        agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
-                       *extra_connect]
-        if no_agents:
-            remote = ["--connect", topo.world, "--connect", topo.supervisor]
-            stream.write("world and supervisor are up; start each agent K (on any host, with"
-                         f" HOST for 0.0.0.0) with:\n  python -m agent --robot-id K "
-                         f"--config {out / 'config.toml'} {' '.join(remote)}\n")
-            stream.flush()
+        if cfg.run.deployment == "one-process":
+            # Every role in one child on one session (rant.launch.oneprocess): the observer
+            # below and agents elsewhere still reach it on the world's listener.
+            mission.spawn("mission", "rant.launch.oneprocess",
+                          ["--listen", topo.world, *extra_connect])
         else:
-            per = cfg.run.agents_per_process
-            for first in range(0, cfg.run.robots, per):
-                ids = list(range(first, min(first + per, cfg.run.robots)))
-                name = f"agent-{first}" if per == 1 else f"agents-{ids[0]}-{ids[-1]}"
-                id_flags = [a for r in ids for a in ("--robot-id", str(r))]
-                mission.spawn(name, "agent", [*id_flags, *agent_flags])
+            _spawn_processes(mission, cfg, topo, extra_connect, no_agents, stream)
         _watch(mission, cfg, topo, progress)
     except KeyboardInterrupt:
         interrupted = True

@@ -12,6 +12,7 @@ import contextlib
 import json
 import queue
 import socket
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -83,8 +84,18 @@ class Node:
     Use as a context manager so the session (and its callback threads) always closes.
     """
 
-    def __init__(self, conf: zenoh.Config) -> None:
-        self.session = zenoh.open(conf)
+    def __init__(self, conf: zenoh.Config | None = None,
+                 session: zenoh.Session | None = None,
+                 wake: threading.Event | None = None) -> None:
+        """Open a session of its own from ``conf``, or share ``session`` (not closed here).
+
+        Roles sharing one session (the one-process deployment) each get their own Node:
+        their own inbox, publishers and tokens, on the same keys as ever; ``wake`` is set
+        whenever a sample arrives, so one loop serving them all can sleep on it.
+        """
+        self.own_session = session is None
+        self.wake = wake
+        self.session = zenoh.open(conf) if session is None else session
         self.inbox: queue.SimpleQueue[Inbound] = queue.SimpleQueue()
         self.max_backlog = 0  # deepest inbox seen: stays bounded when the loop keeps up
         self._subs: list[Any] = []
@@ -107,15 +118,19 @@ class Node:
         self._subs.clear()
         self._pubs.clear()
         self._tokens.clear()
-        self.session.close()
+        if self.own_session:
+            self.session.close()
         self.session = None  # type: ignore[assignment]
 
     def subscribe(self, key: str, topic: str) -> None:
         """Deliver every sample on ``key`` (may hold wildcards) to the inbox as ``topic``."""
         put = self.inbox.put
+        wake = self.wake
 
         def on_sample(sample: zenoh.Sample) -> None:
             put(Inbound(topic, str(sample.key_expr), sample.payload.to_bytes()))
+            if wake is not None:
+                wake.set()
 
         self._subs.append(self.session.declare_subscriber(key, on_sample))
 
@@ -123,9 +138,12 @@ class Node:
         """Deliver liveliness PUT / DELETE of tokens matching ``key`` (history included)."""
         put = self.inbox.put
         delete = zenoh.SampleKind.DELETE
+        wake = self.wake
 
         def on_token(sample: zenoh.Sample) -> None:
             put(Inbound(topic, str(sample.key_expr), b"", sample.kind != delete))
+            if wake is not None:
+                wake.set()
 
         self._subs.append(
             self.session.liveliness().declare_subscriber(key, on_token, history=True))

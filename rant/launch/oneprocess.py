@@ -1,0 +1,138 @@
+"""The one-process deployment: world, supervisor and every agent host in one OS process.
+
+All roles share one Zenoh session, so every message still crosses Zenoh on the same keys
+and in the same encoding, by local routing, with no sockets between roles; the launcher's
+observer and agents on other hosts may still connect to its listener. One thread steps
+the roles' reactors (``handle``, ``advance``, ``idle``) in tick order -- world, supervisor,
+agents -- instead of one thread per role, which under the GIL cost what the sockets saved
+(DESIGN section 8). Each role keeps its own inbox, counters, streams and digest, so the
+results equal the multi-process runtime's for the same config and seed (tested).
+
+``python -m rant.launch.oneprocess --config RUN/config.toml --listen ENDPOINT``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from typing import Protocol
+
+import zenoh
+
+from agent.process import AgentHost, default_mind
+from agent.process import finish as finish_agents
+from rant.core.config import Config
+from rant.net.flags import add_common_args, load_or_exit, overrides_from_args
+from rant.net.lifecycle import WorldGoneError, install_signal_handlers, run_dir
+from rant.net.transport import Inbound, Node, make_config
+from supervisor.checkpoint import Journal
+from supervisor.environment import write_environment_state
+from supervisor.process import SupervisorProcess, default_judge
+from supervisor.process import finish as finish_supervisor
+from world.process import OVER, StartupError, WorldProcess, default_sim
+from world.process import finish as finish_world
+from world.supervisor_link import SupervisorLostError
+
+log = logging.getLogger("rant.oneprocess")
+
+
+class Role(Protocol):
+    """The reactor shape every process shell has."""
+
+    node: Node
+
+    def handle(self, item: Inbound) -> None: ...
+    def advance(self) -> bool: ...
+    def idle(self, timed_out: bool) -> None: ...
+    def wait_s(self) -> float: ...
+
+
+class Doorbell(threading.Event):
+    """Set when a sample reaches any role's inbox, so an idle loop can sleep on it."""
+
+    def ring_wait(self, timeout: float) -> None:
+        """Block until a sample arrives or ``timeout`` seconds pass."""
+        self.wait(max(timeout, 0.0))
+        self.clear()
+
+
+def step_all(roles: Sequence[Role]) -> bool:
+    """One pass in tick order: each role takes its samples and moves on; True if any did."""
+    moved = False
+    for role in roles:
+        items = role.node.drain()
+        for item in items:
+            role.handle(item)
+        while role.advance():
+            moved = True
+        moved = moved or bool(items)
+    return moved
+
+
+def drive(world: WorldProcess, roles: Sequence[Role], bell: Doorbell) -> str:
+    """Step every role until the world's run is over; returns the stop reason."""
+    while world.phase != OVER:
+        moved = step_all(roles)
+        for role in roles:
+            role.idle(not moved)
+        if not moved:
+            bell.ring_wait(min(role.wait_s() for role in roles))
+    return world.stop_reason
+
+
+def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -> int:
+    """Run a whole mission in this process; returns an exit code like the world's."""
+    out, t0, code = run_dir(cfg), time.monotonic(), 0
+    write_environment_state(cfg, out)
+    per = cfg.run.agents_per_process
+    groups = [list(range(a, min(a + per, cfg.run.robots))) for a in range(0, cfg.run.robots, per)]
+    sim, judge = default_sim(cfg), default_judge(cfg)
+    minds = {r: default_mind(cfg, r) for r in range(cfg.run.robots)}
+    with zenoh.open(make_config(cfg.transport, listen, connect, "world")) as session:
+        bell = Doorbell()
+        nodes = [Node(session=session, wake=bell) for _ in range(2 + len(groups))]
+        world = WorldProcess(cfg, nodes[0], sim)
+        world.ticker.truth.open_journal(out, cfg.run.robots)
+        sup = SupervisorProcess(cfg, nodes[1], judge)
+        sup.inbox.journal = Journal(out)
+        hosts = [AgentHost(cfg, g, n, {r: minds[r] for r in g})
+                 for g, n in zip(groups, nodes[2:], strict=True)]
+        try:
+            reason = drive(world, [world, sup, *hosts], bell)
+            world.announce_stop(reason)
+        except (KeyboardInterrupt, StartupError, SupervisorLostError, WorldGoneError,
+                TimeoutError) as exc:
+            code = 130 if isinstance(exc, KeyboardInterrupt) else 3
+            if code != 130:
+                log.error("%s", exc)
+            world.announce_stop("interrupted")
+        finally:
+            step_all([sup, *hosts])  # they take the STOP
+            wall = time.monotonic() - t0
+            finish_world(world, out, wall)
+            finish_supervisor(sup, out, wall)
+            for host in hosts:
+                finish_agents(host, minds, out, wall)
+            for node in nodes:
+                node.close()
+    return code
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """Parse the standard process flags, load config, run :func:`main`."""
+    parser = argparse.ArgumentParser(prog="python -m rant.launch.oneprocess",
+                                     description=__doc__.splitlines()[0])
+    add_common_args(parser)
+    args = parser.parse_args(argv)
+    cfg = load_or_exit(args.config, [*overrides_from_args(args), *args.set], parser.prog)
+    logging.basicConfig(level=logging.INFO, format="mission: %(message)s")
+    install_signal_handlers()
+    return main(cfg, listen=args.listen, connect=args.connect)
+
+
+if __name__ == "__main__":
+    sys.exit(cli())
