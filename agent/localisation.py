@@ -105,7 +105,10 @@ class OdometryLocaliser(Localiser):
             return self.pose
         d, dtheta = self._motion(s)
         theta = float(wrap_angle(self.pose.theta + dtheta))
-        self.pose = Pose(self.pose.x + d * np.sin(theta), self.pose.y + d * np.cos(theta), theta)
+        # Python floats: a numpy scalar in a Pose reaches SampleRequest/Telemetry, which
+        # msgspec cannot encode (the agent crashed at its first telemetry in this mode).
+        self.pose = Pose(float(self.pose.x + d * np.sin(theta)),
+                         float(self.pose.y + d * np.cos(theta)), theta)
         return self.pose
 
 
