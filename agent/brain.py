@@ -2,13 +2,13 @@
 
 ``Brain.step`` takes the tick's sensors, the radio messages that reached the robot and the
 weather state, and returns wheel speeds plus the radio messages to send. It never blocks
-and never waits for a reply: lost SAMPLE_RESPONSEs are forgotten after a timeout.
+and never waits for a reply: lost SAMPLE_RESPONSEs are forgotten after a timeout. It
+implements the :class:`rant.core.contract.Mind` protocol.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Union
 
@@ -20,6 +20,7 @@ from agent.ir import arc_index, ir_arcs, layout_bearings
 from agent.localisation import make_localiser, wheel_motion
 from agent.pf import Pose, wrap_angle
 from rant.core.config import Config
+from rant.core.contract import Mind, MindOutput
 from rant.core.messages import (
     Block,
     Bullseye,
@@ -36,17 +37,12 @@ RadioIn = Union[SampleResponse, Block, StopAll]  # noqa: UP007 - kept readable a
 RadioOut = Union[SampleRequest, Bullseye, Telemetry]  # noqa: UP007
 
 
-@dataclass
-class BrainOutput:
-    """Wheel angular speeds (rad/s), radio messages to send this tick, and the FSM mode."""
-
-    left: float
-    right: float
-    radio_out: list[RadioOut] = field(default_factory=list)
-    mode: str = "EXPLORE"
+# Wheel angular speeds (rad/s), radio messages to send this tick, and the FSM mode: the
+# contract's output type, under the name this module always used.
+BrainOutput = MindOutput
 
 
-class Brain:
+class Brain(Mind):
     """Mind of robot ``robot``; all its randomness from ``stream(seed, "agent", robot, ...)``."""
 
     def __init__(self, cfg: Config, robot: int, seed: int) -> None:

@@ -143,6 +143,12 @@ class Field:
         """Central-difference gradient of R_g at cell (i, j), richness per metre."""
         return gradient(self.R, i, j, self.grid.cell_m)
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """R_g, blob mask, labels and centres as arrays (copies), for a checkpoint to record
+        which field it was made with."""
+        return {"R": self.R.copy(), "blob_mask": self.blob_mask.copy(),
+                "blob_labels": self.blob_labels.copy(), "centres_m": self.centres_m.copy()}
+
 
 def build_field(cfg: Config, placement_rng: np.random.Generator,
                 noise_rng: np.random.Generator) -> Field:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rant.core.plain import Reader, State
 from supervisor.field import Grid
 
 
@@ -46,3 +47,21 @@ class SharedMaps:
     def samples(self) -> int:
         """Confirmed samples so far (sum of C)."""
         return int(self.C.sum())
+
+    def state(self) -> State:
+        """The four maps as arrays (copies), for a checkpoint."""
+        return {"P": self.P.copy(), "V": self.V.copy(), "B": self.B.copy(), "C": self.C.copy()}
+
+    def restore(self, r: Reader) -> None:
+        """Take the maps of :meth:`state`, checked against this grid's shape."""
+        r.keys(("P", "V", "B", "C"))
+        shape = (self.grid.n, self.grid.n)
+        P = r.array("P", "f", shape)
+        V = r.array("V", "b", shape)
+        B = r.array("B", "b", shape)
+        C = r.array("C", "i", shape)
+        if not np.isfinite(P).all() or (P < 0).any():
+            raise r.error("P", "pheromone must be finite and non-negative")
+        if (C < 0).any() or not np.array_equal(V, C > 0):
+            raise r.error("C", "visit counts must be non-negative, and V exactly C > 0")
+        self.P, self.V, self.B, self.C = P.copy(), V.copy(), B.copy(), C.copy()

@@ -3,7 +3,8 @@
 No transport here: the supervisor process feeds :meth:`Referee.handle` with the radio
 messages of one tick (already in canonical order) and publishes what it returns, then
 calls :meth:`Referee.end_tick`. Given the config, the seed and the inputs, every reply
-and every saved file is deterministic.
+and every saved file is deterministic. It implements :class:`rant.core.contract.Judge`,
+``state``/``restore`` included: a checkpoint holds plain data only (docs/supervisor.md).
 """
 
 from __future__ import annotations
@@ -16,8 +17,10 @@ from typing import Any
 import numpy as np
 
 from rant.core.config import Config
+from rant.core.contract import Judge
 from rant.core.coverage import coverage_mask
 from rant.core.messages import Block, Bullseye, SampleRequest, SampleResponse, StopAll, Telemetry
+from rant.core.plain import Reader, State
 from rant.core.rng import stream
 from supervisor.field import Field, build_field, gradient
 from supervisor.maps import SharedMaps
@@ -57,9 +60,53 @@ class _TelemetryLog:
         tick = np.array([self.rows[k][1] for k in keep], dtype=np.int64)
         return robot, tick, px, py
 
+    def state(self) -> State:
+        """The log as columns plus the particles flattened with their counts."""
+        cols = list(zip(*self.rows, strict=True)) if self.rows else [()] * 7
+        return {"robot": np.array(cols[0], dtype=np.int64),
+                "tick": np.array(cols[1], dtype=np.int64),
+                "x": np.array(cols[2], dtype=float), "y": np.array(cols[3], dtype=float),
+                "theta": np.array(cols[4], dtype=float),
+                "mode": np.array(cols[5], dtype=np.int64),
+                "neff": np.array(cols[6], dtype=float),
+                "particles": np.array([v for p in self.particles for v in p], dtype=float),
+                "particle_counts": np.array([len(p) for p in self.particles], dtype=np.int64)}
 
-class Referee:
+    @classmethod
+    def restore(cls, r: Reader) -> _TelemetryLog:
+        """The log of :meth:`state`, every column checked."""
+        r.keys(("robot", "tick", "x", "y", "theta", "mode", "neff", "particles",
+                "particle_counts"))
+        n = r.array("robot", "i", (None,)).shape[0]
+        robot, tick, mode, counts = (r.array(k, "i", (n,)) for k in
+                                     ("robot", "tick", "mode", "particle_counts"))
+        x, y, theta, neff = (r.array(k, "f", (n,)) for k in ("x", "y", "theta", "neff"))
+        flat = r.array("particles", "f", (None,))
+        if (robot < 0).any() or (tick < 0).any() or (counts < 0).any():
+            raise r.error("robot", "robot ids, ticks and particle counts are non-negative")
+        if ((mode < 0) | (mode >= len(MODES))).any():
+            raise r.error("mode", f"mode codes are 0..{len(MODES) - 1}")
+        if int(counts.sum()) != flat.shape[0]:
+            raise r.error("particles", "length differs from the sum of particle_counts")
+        log = cls()
+        log.rows = list(zip(robot.tolist(), tick.tolist(), x.tolist(), y.tolist(),
+                            theta.tolist(), mode.tolist(), neff.tolist(), strict=True))
+        ends = np.cumsum(counts).tolist()
+        values = flat.tolist()
+        log.particles = [values[e - c:e] for e, c in zip(ends, counts.tolist(), strict=True)]
+        return log
+
+
+# Items of a validated hotspot claim in hotspots.json, with their types.
+_CLAIM_INTS = ("blob", "tick", "robot", "seq")
+_CLAIM_FLOATS = ("x", "y", "error_m")
+_STATE_VERSION = 1  # of Referee.state(); a checkpoint of another version is refused
+
+
+class Referee(Judge):
     """Holds the field and maps; turns radio-up messages into radio-down replies."""
+
+    stop_reason: str = ""  # a plain attribute, where the Judge protocol asks a readable one
 
     def __init__(self, cfg: Config, seed: int) -> None:
         """Build the field from ``supervisor.field_seed`` (or ``seed``) and empty maps."""
@@ -118,6 +165,78 @@ class Referee:
     def end_tick(self, tick: int) -> None:
         """Close tick ``tick``: the pheromone evaporates once (paper eq. 5)."""
         self.maps.evaporate()
+
+    # ------------------------------------------------------------------ checkpoint
+
+    def state(self) -> State:
+        """Everything a run changes, as plain data: maps, hotspot state, counts, telemetry
+        log, the sample-noise stream; plus the field, so a restore can check it is this one."""
+        return {"version": _STATE_VERSION, "field": dict(self.field.arrays()),
+                "maps": self.maps.state(), "noise_rng": dict(self._noise.bit_generator.state),
+                "discovered": self.discovered.copy(),
+                "validated": [{**v, "center_m": list(v["center_m"])} for v in self.validated],
+                "rejected": dict(self.rejected), "stop_reason": self.stop_reason,
+                "stop_tick": self.stop_tick, "counts": dict(self.counts),
+                "telemetry": self._telemetry.state()}
+
+    def restore(self, state: State) -> None:
+        """Carry on from :meth:`state` of a referee of the same config and seed.
+
+        Everything is checked before anything is changed; a field other than this run's
+        (another config, seed or field seed) is refused.
+        """
+        r = Reader(state, "judge")
+        r.keys(("version", "field", "maps", "noise_rng", "discovered", "validated",
+                "rejected", "stop_reason", "stop_tick", "counts", "telemetry"))
+        r.integer("version", _STATE_VERSION, _STATE_VERSION)
+        fr = r.child("field")
+        fr.keys(self.field.arrays())
+        for key, mine in self.field.arrays().items():
+            theirs = fr.array(key, mine.dtype.kind, mine.shape, mine.dtype.itemsize)
+            if not np.array_equal(theirs, mine):
+                raise fr.error(key, "differs from this run's field (another config or seed)")
+        maps = SharedMaps(self.field.grid, self.maps.evaporation)
+        maps.restore(r.child("maps"))
+        noise = r.generator("noise_rng")
+        k = len(self.field.centres_m)
+        discovered = r.array("discovered", "b", (k,))
+        validated = []
+        for c in r.children("validated"):
+            c.keys((*_CLAIM_INTS, *_CLAIM_FLOATS, "center_m", "blocked"))
+            claim: dict[str, Any] = {name: c.integer(name, 0) for name in _CLAIM_INTS}
+            claim.update({name: c.real(name) for name in _CLAIM_FLOATS})
+            centre = c.sequence("center_m")
+            if len(centre) != 2 or not all(type(v) is float for v in centre):
+                raise c.error("center_m", "expected two floats")
+            if claim["blob"] >= k or not discovered[claim["blob"]]:
+                raise c.error("blob", "not a discovered blob")
+            claim["center_m"] = list(centre)
+            claim["blocked"] = c.boolean("blocked")
+            validated.append({key: claim[key] for key in (
+                "blob", "tick", "robot", "seq", "x", "y", "center_m", "error_m", "blocked")})
+        if len(validated) != int(discovered.sum()):
+            raise r.error("validated", "one validated claim per discovered blob")
+        rr = r.child("rejected")
+        rr.keys(self.rejected)
+        rejected = {key: rr.integer(key, 0) for key in self.rejected}
+        cr = r.child("counts")
+        cr.keys(self.counts)
+        counts = {key: cr.integer(key, 0) for key in self.counts}
+        stop_reason = r.string("stop_reason", ("", "all_hotspots"))
+        stop_tick = r.optional_integer("stop_tick", 0)
+        if (stop_tick is None) != (stop_reason == ""):
+            raise r.error("stop_tick", "set exactly when stop_reason is")
+        telemetry = _TelemetryLog.restore(r.child("telemetry"))
+        # All checked: now take it.
+        self.maps = maps
+        self._noise.bit_generator.state = noise
+        self.discovered = discovered.copy()
+        self.validated = validated
+        self.rejected = rejected
+        self.counts = counts
+        self.stop_reason = stop_reason
+        self.stop_tick = stop_tick
+        self._telemetry = telemetry
 
     # ------------------------------------------------------------------ messages
 

@@ -3,6 +3,7 @@
 :class:`WorldSim` is what the world process steps once per control tick: it holds the only
 true poses. Every random draw comes from ``rant.core.rng.stream(seed, "world", 0, purpose)``
 with one purpose per use, so adding a draw for one purpose never shifts the others.
+It implements the :class:`rant.core.contract.Sim` protocol (``SensorReading`` lives there).
 Headings in and out follow the paper (theta from +y towards +x); pymunk's angle is
 ``phi = pi/2 - theta``.
 """
@@ -10,13 +11,13 @@ Headings in and out follow the paper (theta from +y towards +x); pymunk's angle 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
 from rant.core.config import Config
+from rant.core.contract import SensorReading, Sim
 from rant.core.rng import stream
 from world.arena import Obstacle, add_static_shapes, place_obstacles, spawn_poses
 from world.body import DiffDrive, make_robot
@@ -35,18 +36,7 @@ PI = math.pi
 TWO_PI = 2.0 * math.pi
 
 
-@dataclass(frozen=True, slots=True)
-class SensorReading:
-    """One robot's sensors at one tick: encoders (rad since last sense), compass, GPS, IR."""
-
-    enc_l: float
-    enc_r: float
-    compass: float
-    gps: tuple[float, float] | None
-    ir: np.ndarray
-
-
-class WorldSim:
+class WorldSim(Sim):
     """Arena, obstacles and ``cfg.run.robots`` Koala-like robots in one pymunk space."""
 
     def __init__(self, cfg: Config, seed: int) -> None:

@@ -2,32 +2,34 @@
 
 They exercise the runtime (every message really crosses Zenoh) without the cost of
 physics, particle filters or the field: the sim integrates wheel speeds kinematically,
-the mind drives and samples on a fixed schedule, the judge answers every request.
+the mind drives and samples on a fixed schedule, the judge answers every request. Each
+subclasses its protocol of :mod:`rant.core.contract` and passes the same conformance
+checks as the real core (:mod:`rant.testing.conformance`, ``tests/test_contract.py``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from rant.core.config import Config
-from rant.core.messages import SampleRequest, SampleResponse, Sensors, Telemetry
+from rant.core.contract import Judge, Mind, MindOutput, SensorReading, Sim
+from rant.core.messages import (
+    EnvState,
+    RadioDown,
+    RadioUp,
+    SampleRequest,
+    SampleResponse,
+    Sensors,
+    Telemetry,
+)
+from rant.core.plain import Reader, State
 from rant.core.rng import stream
 
 
-@dataclass
-class Reading:
-    enc_l: float
-    enc_r: float
-    compass: float
-    gps: tuple[float, float] | None
-    ir: np.ndarray
-
-
-class KinematicSim:
+class KinematicSim(Sim):
     """Unicycle integration of commanded wheel speeds; no obstacles."""
 
     def __init__(self, cfg: Config) -> None:
@@ -38,20 +40,23 @@ class KinematicSim:
         self.wheels = np.zeros((self.n, 2))
         self.enabled = np.ones(self.n, bool)
         self.rng = stream(cfg.run.seed, "world", 0, "test")
-        self.obstacles: list[tuple[str, float, float, float]] = []
 
     def set_wheels(self, robot: int, left: float, right: float) -> None:
+        """Hold wheel speeds (rad/s); ignored for a disabled robot."""
         if self.enabled[robot]:
             self.wheels[robot] = (left, right)
 
     def disable(self, robot: int) -> None:
+        """Stop the robot's wheels until it is enabled again."""
         self.enabled[robot] = False
         self.wheels[robot] = 0.0
 
     def enable(self, robot: int) -> None:
+        """Let the robot's wheels obey commands again."""
         self.enabled[robot] = True
 
     def step(self) -> None:
+        """Integrate one period: heading, then position along the new heading."""
         r = self.cfg.world.robot
         dt = self.cfg.clock.period_s
         v = (self.wheels[:, 0] + self.wheels[:, 1]) / 2 * r.wheel_radius_m
@@ -61,28 +66,23 @@ class KinematicSim:
         self.pose[:, 1] += v * dt * np.cos(self.pose[:, 2])
         np.clip(self.pose[:, :2], -4.8, 4.8, out=self.pose[:, :2])
 
-    def sense(self, tick: int) -> list[Reading]:
+    def sense(self, tick: int) -> list[SensorReading]:
+        """Encoders from the held speeds, noisy heading, exact GPS, IR seeing nothing."""
         dt = self.cfg.clock.period_s
-        return [Reading(float(self.wheels[i, 0] * dt), float(self.wheels[i, 1] * dt),
-                        float(self.pose[i, 2] + self.rng.normal(0, 0.05)),
-                        (float(self.pose[i, 0]), float(self.pose[i, 1])), np.zeros(16))
+        sigma = self.cfg.world.sensors.compass_sigma_rad
+        return [SensorReading(float(self.wheels[i, 0] * dt), float(self.wheels[i, 1] * dt),
+                              float(self.pose[i, 2] + self.rng.normal(0, sigma)),
+                              (float(self.pose[i, 0]), float(self.pose[i, 1])), np.zeros(16))
                 for i in range(self.n)]
 
     def true_pose(self, robot: int) -> tuple[float, float, float]:
+        """Pose with the heading wrapped to [-pi, pi), as the contract asks."""
         x, y, th = self.pose[robot]
-        return float(x), float(y), float(th)
+        return float(x), float(y), (float(th) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass
-class Out:
-    left: float
-    right: float
-    radio_out: list[Any]
-    mode: str = "EXPLORE"
-
-
-@dataclass
-class EchoMind:
+class EchoMind(Mind):
     """Drives in a gentle curve, samples every 4 ticks, records what it saw."""
 
     cfg: Config
@@ -91,10 +91,12 @@ class EchoMind:
     responses: list[int] = field(default_factory=list)
     seq: int = 0
 
-    def step(self, sensors: Sensors, radio_in: list[Any], env: Any) -> Out:
+    def step(self, sensors: Sensors, radio_in: list[RadioDown],
+             env: EnvState | None) -> MindOutput:
+        """Record the tick and the answers; request a sample every 4 ticks, telemetry every 10."""
         self.ticks.append(sensors.tick)
         self.responses.extend(m.seq for m in radio_in if isinstance(m, SampleResponse))
-        out: list[Any] = []
+        out: list[RadioUp] = []
         if sensors.tick % 4 == 0 and sensors.gps is not None:
             x, y = sensors.gps
             out.append(SampleRequest(robot=self.robot, tick=sensors.tick, seq=self.seq,
@@ -104,12 +106,12 @@ class EchoMind:
             out.append(Telemetry(robot=self.robot, tick=sensors.tick, seq=self.seq, x=0.0,
                                  y=0.0, theta=sensors.compass, mode="EXPLORE"))
             self.seq += 1
-        return Out(3.0 + 0.1 * self.robot, 3.0, out)
+        return MindOutput(3.0 + 0.1 * self.robot, 3.0, out)
 
 
 @dataclass
-class EchoJudge:
-    """Answers every SAMPLE_REQUEST with a value derived from its position."""
+class EchoJudge(Judge):
+    """Answers every SAMPLE_REQUEST of a live robot with a value derived from its position."""
 
     cfg: Config
     stop_reason: str = ""
@@ -117,11 +119,13 @@ class EchoJudge:
     seen: list[tuple[int, int, int]] = field(default_factory=list)
     stop_at_tick: int = -1
 
-    def handle(self, tick: int, msgs: list[Any], live: list[int]) -> list[Any]:
-        replies = []
+    def handle(self, tick: int, msgs: list[RadioUp], live: list[int]) -> list[RadioDown]:
+        """Record every message as (tick, robot, seq); answer the live robots' requests."""
+        replies: list[RadioDown] = []
+        alive = set(live)
         for m in msgs:
             self.seen.append((tick, m.robot, m.seq))
-            if isinstance(m, SampleRequest):
+            if isinstance(m, SampleRequest) and m.robot in alive:
                 r = 0.5 + 0.5 * math.sin(m.x) * math.cos(m.y)
                 replies.append(SampleResponse(robot=m.robot, tick=tick, seq=m.seq, x=m.x,
                                               y=m.y, r=r, gx=0.0, gy=0.0))
@@ -130,4 +134,18 @@ class EchoJudge:
         return replies
 
     def end_tick(self, tick: int) -> None:
-        pass
+        """Nothing to close."""
+
+    def state(self) -> State:
+        """What it saw and whether it stopped."""
+        return {"seen": np.array(self.seen, dtype=np.int64).reshape(-1, 3),
+                "stop_reason": self.stop_reason, "hotspots_found": self.hotspots_found}
+
+    def restore(self, state: State) -> None:
+        """Carry on from :meth:`state`."""
+        r = Reader(state, "judge")
+        r.keys(("seen", "stop_reason", "hotspots_found"))
+        seen = r.array("seen", "i", (None, 3))
+        self.stop_reason = r.string("stop_reason", ("", "all_hotspots"))
+        self.hotspots_found = r.integer("hotspots_found", 0)
+        self.seen = [(int(t), int(rb), int(q)) for t, rb, q in seen.tolist()]
