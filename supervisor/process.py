@@ -287,17 +287,20 @@ class SupervisorProcess:
         return False
 
     def snapshot(self) -> dict[str, Any]:
-        """Everything a restarted supervisor needs to carry on from the next tick."""
-        return {"tick": self.tick, "judge": self.judge, "counters": self.counters,
-                "radio_rng": self.radio.rng.bit_generator.state, "invalid": self.codec.invalid}
+        """Everything a restarted supervisor needs to carry on from the next tick, as plain
+        data (no objects: supervisor.checkpoint stores it without pickle)."""
+        return {"tick": self.tick, "judge": self.judge.state(),
+                "counters": dict(vars(self.counters)),
+                "radio_rng": dict(self.radio.rng.bit_generator.state),
+                "invalid": self.codec.invalid}
 
     def resume(self, rec: Recovered) -> None:
         """Restore the last snapshot, then replay the journal through the same code."""
         if rec.state is not None:
-            st = rec.state
+            st = rec.state  # checked by supervisor.checkpoint.load_snapshot
+            rec.restore_judge(self.judge)  # the judge checks its own part
             self.tick = self.ticks_done = st["tick"]
-            self.judge = st["judge"]
-            self.counters = st["counters"]
+            self.counters = Counters(**st["counters"])
             self.radio.counters = self.counters
             self.radio.rng.bit_generator.state = st["radio_rng"]
             self.codec.invalid = st["invalid"]

@@ -9,6 +9,7 @@ and every saved file is deterministic. It implements :class:`rant.core.contract.
 
 from __future__ import annotations
 
+import itertools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,7 +70,8 @@ class _TelemetryLog:
                 "theta": np.array(cols[4], dtype=float),
                 "mode": np.array(cols[5], dtype=np.int64),
                 "neff": np.array(cols[6], dtype=float),
-                "particles": np.array([v for p in self.particles for v in p], dtype=float),
+                "particles": np.fromiter(itertools.chain.from_iterable(self.particles), float,
+                                         sum(map(len, self.particles))),
                 "particle_counts": np.array([len(p) for p in self.particles], dtype=np.int64)}
 
     @classmethod
