@@ -1,54 +1,37 @@
 """Compiled IR ray cast (numba): every robot's rays against walls, circles and robot boxes.
 
-At the swarm sizes of the paper (5-50 robots) the numpy cast's cost was set by the number
-of numpy calls (1-4 us each on this machine), not by arithmetic, so the loop is compiled.
-Every float operation is the one the numpy cast did, in the same order, so results are bit
-for bit those of the numpy cast it replaced (``tests/test_world_regression.py`` holds
-digests recorded before). Numpy's SIMD complex multiply on FMA hardware (x86-64-v3, as
-here) rounds ``a * b`` as ``(fma(ar, br, -(ai*bi)), fma(ar, bi, ai*br))``; the kernel
-spells that out with LLVM's exact ``llvm.fma`` (correct on any CPU), and uses no other
-fused or reordered arithmetic (numba's default: no fastmath).
+At the swarm sizes of the paper (5-50 robots) a numpy cast's cost was set by the number of
+numpy calls (1-4 us each on this machine), not by arithmetic, so the loop is compiled.
+It uses plain IEEE arithmetic only (numba's default: no fastmath, so nothing fused or
+reordered), which makes it bit for bit equal on any CPU to :func:`cast_rays_numpy`, the
+same formulas vectorised with numpy and :mod:`world.geometry`, tested on every shape
+(``tests/test_raykernel.py``); pymunk's per-ray query is the independent reference
+(``world.sensors.cast_reference``, compared to 1e-9 m).
 
 Geometry as :mod:`world.geometry`: walls are the inside faces of ``[-half, half]^2``; a ray
 starting inside a circle or box reads 0; a grazing ray misses a circle. A shape is tested
 only by robots whose centre is within reach of it, which cannot change a result: farther
-shapes are out of every ray's range.
+shapes are out of every ray's range (the numpy cast tests every shape, and agrees).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from llvmlite import ir
 from numba import njit, types
-from numba.extending import intrinsic
 
-
-@intrinsic
-def fma(typingctx: object, a: types.Type, b: types.Type,
-        c: types.Type) -> tuple[types.Type, object]:
-    """``a * b + c`` rounded once (LLVM's ``llvm.fma``), as numpy's SIMD complex multiply."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context: object, builder: ir.IRBuilder, signature: object,
-                args: tuple[ir.Value, ...]) -> ir.Value:
-        f64 = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [f64],
-                                              ir.FunctionType(f64, [f64, f64, f64]))
-        return builder.call(fn, args)
-
-    return sig, codegen
+from world.geometry import ray_box_local, ray_circle
 
 
 @njit(inline="always")
 def cmul_re(ar: float, ai: float, br: float, bi: float) -> float:
-    """Real part of ``a * b`` exactly as numpy computes it: ``fma(ar, br, -(ai * bi))``."""
-    return fma(ar, br, -(ai * bi))
+    """Real part of the complex product ``a * b``: ``ar * br - ai * bi``."""
+    return ar * br - ai * bi
 
 
 @njit(inline="always")
 def cmul_im(ar: float, ai: float, br: float, bi: float) -> float:
-    """Imaginary part of ``a * b`` as numpy: ``fma(ar, bi, ai * br)``."""
-    return fma(ar, bi, ai * br)
+    """Imaginary part of ``a * b``: ``ar * bi + ai * br``."""
+    return ar * bi + ai * br
 
 
 _F = types.float64
@@ -132,3 +115,42 @@ def cast_rays(x: np.ndarray, y: np.ndarray, er: np.ndarray, ei: np.ndarray,
                 if t_out >= t_in:
                     t = np.minimum(t, t_in)
             out[i, k] = t if t < range_m[k] else inf
+
+
+def cast_rays_numpy(x: np.ndarray, y: np.ndarray, er: np.ndarray, ei: np.ndarray,
+                    mount_r: np.ndarray, mount_i: np.ndarray, head_r: np.ndarray,
+                    head_i: np.ndarray, range_m: np.ndarray, half: float, cx: np.ndarray,
+                    cy: np.ndarray, cr: np.ndarray, hl: float, hw: float) -> np.ndarray:
+    """:func:`cast_rays` in numpy (every shape, no reach gating), (n, k) distances;
+    circles by radius ``cr`` (the kernel takes their squares).
+
+    The reference the kernel must equal bit for bit: the same IEEE operations in the same
+    order, with circles and boxes through :mod:`world.geometry`.
+    """
+    # Rays (n, k): origin z + e * mount, direction e * head, as real products.
+    a, b = er[:, None], ei[:, None]
+    ox = x[:, None] + (a * mount_r - b * mount_i)
+    oy = y[:, None] + (a * mount_i + b * mount_r)
+    dx = a * head_r - b * head_i
+    dy = a * head_i + b * head_r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.maximum(np.minimum((np.copysign(half, dx) - ox) / dx,
+                                  (np.copysign(half, dy) - oy) / dy), 0.0)
+    if cx.size:  # circles (n, k, c)
+        tc = ray_circle(ox[..., None], oy[..., None], dx[..., None], dy[..., None], cx, cy,
+                        cr)
+        t = np.minimum(t, tc.min(axis=-1))
+    # Boxes (n, k, j): the ray in box j's frame, (o - z_j) * conj(e_j) and d * conj(e_j).
+    n = x.shape[0]
+    if n > 1:
+        fx = ox[..., None] - x
+        fy = oy[..., None] - y
+        cj, sj = er, -ei
+        lx = fx * cj - fy * sj
+        ly = fx * sj + fy * cj
+        ux = dx[..., None] * cj - dy[..., None] * sj
+        uy = dx[..., None] * sj + dy[..., None] * cj
+        tb = ray_box_local(lx, ly, ux, uy, hl, hw)
+        tb[np.arange(n), :, np.arange(n)] = np.inf  # a robot's rays skip its own box
+        t = np.minimum(t, tb.min(axis=-1))
+    return np.where(t < range_m, t, np.inf)

@@ -101,8 +101,7 @@ class RayCaster:
     def cast(self, x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """Distance (m) seen by each ray, (n, 16); inf where nothing is within its range.
 
-        ``phi`` is pymunk's angle. The heading ``exp(i phi)`` stays a numpy call, so its
-        bits are numpy's (the kernel reproduces numpy's complex products exactly).
+        ``phi`` is pymunk's angle; the heading ``exp(i phi)`` is one numpy call.
         """
         e = np.exp(1j * phi)
         out = np.empty((len(x), IR_COUNT))
