@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rant.net.radio import Counters
 from supervisor.checkpoint import KIND_DONE, Recovered
 
 if TYPE_CHECKING:
@@ -23,18 +24,19 @@ log = logging.getLogger("rant.supervisor")
 
 def snapshot(proc: SupervisorProcess) -> dict[str, Any]:
     """Everything a restarted supervisor needs to carry on from the next tick."""
-    return {"tick": proc.tick, "judge": proc.judge, "counters": proc.counters,
-            "radio_rng": proc.radio.rng.bit_generator.state, "invalid": proc.codec.invalid,
-            "timeline": proc.timeline.state()}
+    return {"tick": proc.tick, "judge": proc.judge.state(),
+            "counters": dict(vars(proc.counters)),
+            "radio_rng": dict(proc.radio.rng.bit_generator.state),
+            "invalid": proc.codec.invalid, "timeline": proc.timeline.state()}
 
 
 def resume(proc: SupervisorProcess, rec: Recovered) -> None:
     """Restore the last snapshot, then replay the journal through the same code."""
     if rec.state is not None:
-        st = rec.state
+        st = rec.state  # checked by supervisor.checkpoint.load_snapshot
+        rec.restore_judge(proc.judge)  # the judge checks its own part
         proc.tick = proc.ticks_done = st["tick"]
-        proc.judge = st["judge"]
-        proc.counters = st["counters"]
+        proc.counters = Counters(**st["counters"])
         proc.radio.counters = proc.counters
         proc.radio.rng.bit_generator.state = st["radio_rng"]
         proc.codec.invalid = st["invalid"]

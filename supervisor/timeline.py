@@ -29,6 +29,7 @@ class MapTimeline:
     def __init__(self, cfg: Config, node: Node, keys: Keys) -> None:
         self.period_s = cfg.clock.period_s
         self.every = max(1, round(cfg.supervisor.snapshot_period_s / cfg.clock.period_s))
+        self.cells = cfg.supervisor.grid_cells
         self.ticks: list[int] = []
         self.maps: dict[str, list[np.ndarray]] = {k: [] for k in MAPS}
 
@@ -44,9 +45,12 @@ class MapTimeline:
             self.maps[k].append(np.array(state[k], copy=True))
 
     def state(self) -> dict[str, Any]:
-        """Plain arrays, for the supervisor's checkpoint."""
+        """Plain arrays, for the supervisor's checkpoint (dtypes as the maps': P float64,
+        V and B bool, C int64)."""
+        empty = {"P": np.float64, "V": np.bool_, "B": np.bool_, "C": np.int64}
         return {"ticks": np.asarray(self.ticks, dtype=np.int64),
-                **{k: np.stack(v) if v else np.zeros((0, 0, 0)) for k, v in self.maps.items()}}
+                **{k: np.stack(v) if v else np.zeros((0, self.cells, self.cells), empty[k])
+                   for k, v in self.maps.items()}}
 
     def restore(self, state: dict[str, Any]) -> None:
         """Take back the snapshots of a checkpoint."""

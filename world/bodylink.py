@@ -8,10 +8,12 @@ bundling.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from rant.core import bundle
 from rant.core.config import Config
+from rant.core.contract import SensorReading
 from rant.core.keys import Keys
 from rant.core.messages import Sensors
 from rant.net.radio import Counters, counted
@@ -30,8 +32,9 @@ class SensorLink:
                      for r in range(cfg.run.robots)]
         self.host_pubs: dict[int, Any] = {}
 
-    def publish(self, tick: int, live: list[int], readings: list[Any], n_down: list[int],
-                poses: list[tuple[float, float, float]], host_of: dict[int, int]) -> None:
+    def publish(self, tick: int, live: list[int], readings: Sequence[SensorReading],
+                n_down: list[int], poses: list[tuple[float, float, float]],
+                host_of: dict[int, int]) -> None:
         """SENSORS(tick) of every live robot; ``poses`` (true) go out only in truth mode."""
         bundles: dict[int, list[bytes]] = {}
         for r, true_pose in zip(live, poses, strict=True):

@@ -9,10 +9,10 @@ supervisor's done folded in (radio counts for the next packets, hotspots, stop r
 from __future__ import annotations
 
 import time
-from typing import Any
+from collections.abc import Sequence
 
 from rant.core.config import Config
-from rant.core.contract import Sim
+from rant.core.contract import SensorReading, Sim
 from rant.core.keys import Keys
 from rant.core.messages import SupervisorDone, TickStart
 from rant.net.barrier import Barrier
@@ -37,7 +37,8 @@ class Ticker:
                      if cfg.clock.mode == "realtime" else 0.0)  # wall s per tick, 0: lockstep
         self.hotspots = 0
         self.n_down = [0] * cfg.run.robots
-        self.readings: list[Any] | None = None  # sensed ahead, while the supervisor works
+        # Sensed ahead, while the supervisor works on the tick.
+        self.readings: Sequence[SensorReading] | None = None
         self.pub_tick = node.publisher(keys.tick(), express=True)
         self.link = SensorLink(cfg, node, keys, counters)
         self.truth = TruthRecorder(cfg, node, keys.truth(), self.total_ticks)

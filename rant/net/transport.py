@@ -95,7 +95,10 @@ class Node:
         """
         self.own_session = session is None
         self.wake = wake
-        self.session = zenoh.open(conf) if session is None else session
+        if session is None:
+            assert conf is not None, "a Node needs a config or a session to share"
+            session = zenoh.open(conf)
+        self.session = session
         self.inbox: queue.SimpleQueue[Inbound] = queue.SimpleQueue()
         self.max_backlog = 0  # deepest inbox seen: stays bounded when the loop keeps up
         self._subs: list[Any] = []
