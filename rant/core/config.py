@@ -1,8 +1,9 @@
 """Run configuration: frozen dataclasses loaded from TOML, strictly checked.
 
 Defaults live in exactly one place, ``rant/core/default.toml`` (each key with its unit and
-reason). A user file and ``section.key=value`` overrides are laid over it; an unknown or
-ill-typed key raises :class:`ConfigError` naming the key and the file it came from.
+reason). A preset shipped in the package (``rant/core/presets/NAME.toml``), a user file and
+``section.key=value`` overrides are laid over it, in that order; an unknown or ill-typed key
+raises :class:`ConfigError` naming the key and the file it came from.
 """
 
 from __future__ import annotations
@@ -430,10 +431,37 @@ def _nest(path: list[str], value: Any) -> dict[str, Any]:
     return out
 
 
-def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
-    """Defaults, then the TOML file at ``path`` (if any), then ``section.key=value`` overrides."""
+PRESET_SOURCE = "preset '{name}' (rant/core/presets/{name}.toml)"
+
+
+def available_presets() -> list[str]:
+    """Names of the presets shipped in ``rant/core/presets/`` (``--preset NAME``)."""
+    folder = resources.files("rant.core").joinpath("presets")
+    if not folder.is_dir():
+        return []
+    return sorted(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".toml"))
+
+
+def preset_dict(name: str) -> dict[str, Any]:
+    """The preset ``name`` as a nested dict; :class:`ConfigError` listing the known ones."""
+    known = available_presets()
+    if name not in known:
+        raise ConfigError(f"unknown preset '{name}' (available: {', '.join(known) or 'none'})")
+    text = resources.files("rant.core").joinpath("presets", f"{name}.toml").read_text(
+        encoding="utf-8")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:  # pragma: no cover - shipped files are tested
+        raise ConfigError(f"{PRESET_SOURCE.format(name=name)}: not valid TOML: {exc}") from exc
+
+
+def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = (),
+                preset: str | None = None) -> Config:
+    """Defaults < ``preset`` (shipped TOML) < the file at ``path`` < ``section.key=value``."""
     data = default_dict()
     origin: dict[str, str] = {}
+    if preset:
+        _merge(data, preset_dict(preset), PRESET_SOURCE.format(name=preset), "", origin)
     if path:
         p = Path(path)
         try:
