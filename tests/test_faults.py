@@ -103,5 +103,4 @@ def test_killed_supervisor_resumes_from_checkpoint_without_losing_samples(tmp_pa
     if in_outage == 0:
         for key in ("metrics", "localisation", "hotspots_found", "time_to_stop_all_s"):
             assert res[key] == ref[key]
-        assert (res["messages"]["per_process"]["supervisor"]["digest"]
-                == ref["messages"]["per_process"]["supervisor"]["digest"])
+        assert res["digests"]["supervisor"] == ref["digests"]["supervisor"]

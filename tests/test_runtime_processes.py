@@ -56,8 +56,7 @@ def test_same_seed_with_radio_loss_gives_identical_message_digests(tmp_path: Pat
     finally:
         burner.kill()
         burner.wait()
-    da = {k: v["digest"] for k, v in a["messages"]["per_process"].items()}
-    db = {k: v["digest"] for k, v in b["messages"]["per_process"].items()}
+    da, db = a["digests"], b["digests"]
     assert set(da) == {"world", "supervisor", "agent-0", "agent-1", "agent-2", "agent-3"}
     assert da == db
     assert a["messages"]["dropped"] > 0
@@ -161,6 +160,7 @@ def test_agents_sharing_a_process_give_the_same_results(tmp_path: Path) -> None:
     shared = run_mission(_cfg(tmp_path / "shared", *common, "run.agents_per_process=4"),
                          quiet=True)
     assert solo["messages"]["per_process"] == shared["messages"]["per_process"]
+    assert solo["digests"] == shared["digests"]
     assert solo["messages"]["dropped"] > 0
     # The shared host's body link really went bundled, and the solo one did not.
     bundled = [json.loads((tmp_path / d / "proc" / "world.json").read_text())["bundled_hosts"]

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from rant.core import messages
+from rant.launch.schema import Results
 
 MODE_NAMES: tuple[str, ...] = typing.get_args(typing.get_type_hints(messages.Telemetry)["mode"])
 
@@ -55,6 +56,11 @@ class RunData:
     particles: Particles | None
     environment: dict[str, Any] | None
     mode_names: tuple[str, ...]
+
+    @property
+    def typed_results(self) -> Results:
+        """``results`` as the typed :class:`rant.launch.schema.Results` (any schema version)."""
+        return Results.from_dict(self.results)
 
     @property
     def robots(self) -> int:
@@ -105,6 +111,11 @@ def load_run(run_dir: str | Path) -> RunData:
     return RunData(path, results, period_s, half, _npz(path / "maps.npz"),
                    _npz(path / "trajectories_true.npz"), tel,
                    _particles(path / "particles.npz"), env, names)
+
+
+def load_results(run_dir: str | Path) -> Results:
+    """The typed ``results.json`` of the run folder ``run_dir``, without reading any array."""
+    return Results.read(Path(run_dir) / "results.json")
 
 
 def localisation_error(run: RunData) -> dict[int, tuple[np.ndarray, np.ndarray]]:

@@ -272,8 +272,8 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     if recover(out):
         error = error or "world died: true trajectories recovered from its journal"
     results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error,
-                               evaluate=evaluate)
-    results["supervisor_restarts"] = mission.supervisor_restarts
+                               evaluate=evaluate,
+                               supervisor_restarts=mission.supervisor_restarts)
     write_json_atomic(out / "results.json", results)
     write_json_atomic(out / "runtime.json", runtime_facts(out))
     if error is not None:

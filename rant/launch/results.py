@@ -1,7 +1,9 @@
 """``results.json`` of a run: the facts every process wrote, plus the evaluator's metrics.
 
 Assembled by the launcher after its children exit, from the run folder alone, so it is
-written on every ending (completed, interrupted, failed). Keys are stable for tools.
+written on every ending (completed, interrupted, failed). Its shape is
+:class:`rant.launch.schema.Results`: the dict is validated through that one definition
+before it is written, so writer and readers cannot drift apart.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
+from rant import provenance
 from rant.core.config import Config
+from rant.launch.schema import SCHEMA_VERSION, Results, dropped_keys
 
 log = logging.getLogger("rant.launch.results")
 
@@ -46,10 +50,15 @@ def _clean(obj: Any) -> Any:
 Evaluator = Callable[[Path], dict[str, Any]]
 
 
+COUNTS = ("sent", "dropped", "invalid", "lost_in_transit")
+
+
 def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted: bool = False,
-                     error: str | None = None,
-                     evaluate: Evaluator | None = None) -> dict[str, Any]:
-    """The run's results dict from the per-process stats files and the evaluator."""
+                     error: str | None = None, evaluate: Evaluator | None = None,
+                     supervisor_restarts: list[dict[str, Any]] | None = None,
+                     ) -> dict[str, Any]:
+    """The run's results dict (the shape of :class:`Results`) from the per-process stats
+    files and the evaluator."""
     proc = out / "proc"
     world = _read(proc / "world.json")
     supervisor = _read(proc / "supervisor.json")
@@ -59,6 +68,9 @@ def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted:
     if interrupted or error is not None:
         stop_reason = "interrupted"
     results: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "rant_version": provenance.version(),
+        "git_commit": provenance.git_commit(),
         "robots": cfg.run.robots,
         "seed": cfg.run.seed,
         "weather": cfg.run.weather,
@@ -73,15 +85,14 @@ def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted:
         "robots_joined": world.get("robots_joined", []),
         "supervisor_events": world.get("supervisor_events", []),
         "supervisor_resumed": supervisor.get("resumed"),
+        "supervisor_restarts": list(supervisor_restarts or []),
         "messages": {
-            "sent": sum(p.get("sent", 0) for p in everyone.values()),
-            "dropped": sum(p.get("dropped", 0) for p in everyone.values()),
-            "invalid": sum(p.get("invalid", 0) for p in everyone.values()),
-            "lost_in_transit": sum(p.get("lost_in_transit", 0) for p in everyone.values()),
-            "per_process": {name: {k: p.get(k) for k in
-                                   ("sent", "dropped", "invalid", "lost_in_transit", "digest")}
+            **{k: sum(p.get(k, 0) for p in everyone.values()) for k in COUNTS},
+            "per_process": {name: {k: p.get(k) for k in COUNTS}
                             for name, p in everyone.items() if p},
         },
+        # Digests are identity, not measures: kept apart from the counts and the metrics.
+        "digests": {name: p["digest"] for name, p in everyone.items() if p.get("digest")},
         "hotspots_found": supervisor.get("hotspots", world.get("hotspots", 0)),
         "time_to_stop_all_s": None,
         "metrics": {},
@@ -89,14 +100,26 @@ def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted:
     }
     if error is not None:
         results["error"] = error
-    if evaluate is None:
-        return _clean(results)
-    try:
-        results.update(evaluate(out))
-    except Exception as exc:  # results must be written whatever the evaluator thinks
-        log.warning("evaluation failed: %s", exc)
-        results["evaluation_error"] = f"{type(exc).__name__}: {exc}"
-    return _clean(results)
+    if evaluate is not None:
+        try:
+            results.update(evaluate(out))
+        except Exception as exc:  # results must be written whatever the evaluator thinks
+            log.warning("evaluation failed: %s", exc)
+            results["evaluation_error"] = f"{type(exc).__name__}: {exc}"
+    return typed(_clean(results))
+
+
+def typed(results: dict[str, Any]) -> dict[str, Any]:
+    """``results`` through :class:`Results`: validated, complete, in the schema's shape.
+
+    A key the schema does not know is dropped with a warning (add it to the schema).
+    """
+    res = Results.from_dict(results)
+    lost = dropped_keys(results, res)
+    if lost:
+        log.warning("results.json: keys not in rant.launch.schema.Results dropped: %s",
+                    ", ".join(lost))
+    return res.to_dict()
 
 
 def runtime_facts(out: Path) -> dict[str, Any]:
