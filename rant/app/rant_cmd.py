@@ -7,7 +7,6 @@ some runs failed (they are in runs.csv and report.md), 1 if every run failed.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from collections.abc import Sequence
@@ -107,14 +106,17 @@ def _experiment(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
 
 def _report(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
     from rant.experiments.definitions import experiment
-    from rant.experiments.records import read_csv
+    from rant.experiments.records import experiment_meta, read_csv
     from rant.experiments.report import write_report
 
-    meta_path, csv_path = args.out / "experiment.json", args.out / "runs.csv"
-    if not meta_path.exists() or not csv_path.exists():
-        p.error(f"{args.out} holds no experiment.json and runs.csv")
-    meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    exp = experiment(meta["experiment"], meta.get("robots"))
+    csv_path = args.out / "runs.csv"
+    if not csv_path.exists():
+        p.error(f"{args.out} holds no runs.csv: give the folder 'rant experiment' wrote")
+    try:  # committed result folders have no experiment.json: read the facts off runs.csv
+        meta = experiment_meta(args.out)
+        exp = experiment(meta["experiment"], meta.get("robots"))
+    except (ValueError, KeyError) as exc:
+        p.error(f"{args.out}: {exc}")
     print(write_report(exp, read_csv(csv_path), args.out, meta["seeds"], not args.no_plots))
     return 0
 
