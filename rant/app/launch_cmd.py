@@ -1,7 +1,9 @@
-"""``launch.py``'s command line: flags onto config, one mission, optional figures.
+"""``launch.py``'s command line (also ``rant run``): flags onto config, one mission, figures.
 
 The mission itself is :func:`rant.analysis.mission.run_mission`; this module only parses,
-checks and reports. Bad arguments exit with code 2 and say what to change.
+checks and reports. Bad arguments exit with code 2 and say what to change, naming the flag
+that was typed (``--robots 600``), not the config key behind it. ``rant.run`` (the Python
+API) builds its config with the same :data:`FLAGS` and :func:`mission_config`.
 """
 
 from __future__ import annotations
@@ -10,33 +12,45 @@ import argparse
 import signal
 import sys
 import types
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
-from rant.analysis.mission import run_mission
-from rant.core.config import override
+from rant.app.cli import HelpFormatter, add_version, config_help, label_sets, load_or_error
+from rant.core.config import Config, available_presets, load_config, override
 from rant.launch.launcher import LaunchError, resolve
-from rant.net.flags import load_or_exit
 from rant.net.topology import Topology
 
+# Launcher flag (argparse dest) -> the config key it sets.
+FLAGS = {"robots": "run.robots", "weather": "run.weather", "seed": "run.seed",
+         "duration": "run.duration_s", "out": "run.out", "run_id": "run.run_id",
+         "clock": "clock.mode", "localisation": "run.localisation",
+         "coordination": "run.coordination"}
 
-def build_parser() -> argparse.ArgumentParser:
-    """The launcher's flags; every value maps onto a config key."""
-    p = argparse.ArgumentParser(prog="launch.py", description="Run one RANT mission.")
-    p.add_argument("--robots", type=int, help="team size N (run.robots)")
-    p.add_argument("--weather", choices=["clear", "fog", "rain"], help="run.weather")
-    p.add_argument("--seed", type=int, help="run seed (run.seed)")
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The launcher's flags (``launch.py`` and ``rant run``); each maps onto a config key."""
+    p.add_argument("--robots", type=int, metavar="N", help=config_help("team size", "run.robots"))
+    p.add_argument("--weather", choices=["clear", "fog", "rain"],
+                   help=config_help("weather", "run.weather"))
+    p.add_argument("--seed", type=int, help=config_help("run seed", "run.seed"))
     p.add_argument("--duration", type=float, metavar="SIM_SECONDS",
-                   help="time limit in simulated seconds (run.duration_s)")
-    p.add_argument("--out", metavar="DIR", help="run folder (default runs/<run_id>/)")
-    p.add_argument("--run-id", help="key prefix rant/<run_id>/ (default: generated)")
+                   help=config_help("time limit in simulated seconds", "run.duration_s", "s"))
+    p.add_argument("--out", metavar="DIR", help="run folder (run.out; default runs/<run_id>/)")
+    p.add_argument("--run-id", help="key prefix rant/<run_id>/ (run.run_id; default generated)")
     p.add_argument("--listen", metavar="ENDPOINT",
                    help="world's Zenoh listen endpoint, e.g. tcp/0.0.0.0:7447 for agents on "
                         "other hosts; the supervisor listens on the same host at port+1 "
                         "(default: two free loopback ports)")
     p.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
                    help="extra endpoint every process connects to (e.g. a zenohd router)")
+    p.add_argument("--preset", metavar="NAME",
+                   help="shipped parameter set laid over the defaults, under --config and "
+                        f"--set (available: {', '.join(available_presets()) or 'none'})")
     p.add_argument("--config", metavar="FILE", help="TOML file laid over the defaults")
+    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                   help="override any parameter, e.g. --set agent.pf.alpha=0.95 "
+                        "(order: defaults < --preset < --config < --set)")
     p.add_argument("--zenoh-config", metavar="FILE",
                    help="json5 Zenoh config for every process; '{role}' in the path becomes "
                         "world, supervisor, agent-K or observer")
@@ -44,39 +58,73 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use DIR/{role}.json5 (credentials, ACL, TLS) as made by "
                         "'python -m rant.security generate'")
     p.add_argument("--radio-loss", type=float, metavar="P",
-                   help="radio drop probability for the chosen weather, in [0, 1)")
-    p.add_argument("--clock", choices=["lockstep", "realtime"], help="clock.mode")
+                   help="radio drop probability for the chosen weather, in [0, 1) (default: "
+                        "weather.<weather>.radio_loss, clear 0.0, fog 0.05, rain 0.3)")
+    p.add_argument("--clock", choices=["lockstep", "realtime"],
+                   help=config_help("clock", "clock.mode"))
     p.add_argument("--localisation", choices=["pf", "none", "odometry", "gps", "truth"],
-                   help="run.localisation (truth = oracle upper bound)")
-    p.add_argument("--coordination", choices=["on", "off"], help="run.coordination")
-    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
-                   help="override any parameter, e.g. --set agent.pf.alpha=0.95")
+                   help=config_help("localisation, truth = oracle upper bound",
+                                    "run.localisation"))
+    p.add_argument("--coordination", choices=["on", "off"],
+                   help=config_help("BLOCK and pheromone penalty", "run.coordination"))
     p.add_argument("--no-agents", action="store_true",
                    help="start only world and supervisor; agents join with python -m agent")
     p.add_argument("--plots", action="store_true", help="write PNG figures into the run folder")
     p.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the run")
     p.add_argument("--viewer", action="store_true", help="open the rerun viewer afterwards")
     p.add_argument("--quiet", action="store_true", help="no progress line, no summary")
+
+
+def build_parser(prog: str = "launch.py") -> argparse.ArgumentParser:
+    """The launcher's parser."""
+    p = argparse.ArgumentParser(prog=prog, description="Run one RANT mission.",
+                                formatter_class=HelpFormatter)
+    add_version(p)
+    add_arguments(p)
     return p
+
+
+def flag_overrides(values: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """Overrides for the :data:`FLAGS` given in ``values``, each with the flag as typed."""
+    out = []
+    for flag, key in FLAGS.items():
+        value = values.get(flag)
+        if value in (None, ""):
+            continue
+        typed = value
+        if flag == "coordination" and isinstance(value, str):
+            value = value == "on"
+        elif flag == "coordination":
+            typed = "on" if value else "off"
+        out.append((override(key, value), f"--{flag.replace('_', '-')} {typed}"))
+    return out
+
+
+def labelled_overrides(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """Config overrides implied by the launcher flags (then ``--set`` ones), labelled."""
+    out = flag_overrides(vars(args))
+    if args.zenoh_config:
+        out.append((override("transport.zenoh_config", str(Path(args.zenoh_config).resolve())),
+                    f"--zenoh-config {args.zenoh_config}"))
+    if args.secure:
+        out.append((override("transport.zenoh_config",
+                             str(Path(args.secure).resolve() / "{role}.json5")),
+                    f"--secure {args.secure}"))
+        # credentials and ACL are per robot
+        out.append(("run.agents_per_process=1", f"--secure {args.secure}"))
+    return [*out, *label_sets(args.set)]
 
 
 def overrides_from(args: argparse.Namespace) -> list[str]:
     """Config overrides implied by the launcher flags (then ``--set`` ones)."""
-    flags = {"robots": "run.robots", "weather": "run.weather", "seed": "run.seed",
-             "duration": "run.duration_s", "out": "run.out", "run_id": "run.run_id",
-             "clock": "clock.mode", "localisation": "run.localisation"}
-    out = [override(key, getattr(args, flag)) for flag, key in flags.items()
-           if getattr(args, flag) not in (None, "")]
-    if args.coordination:
-        out.append(override("run.coordination", args.coordination == "on"))
-    if args.zenoh_config:
-        out.append(override("transport.zenoh_config", str(Path(args.zenoh_config).resolve())))
-    if args.secure:
-        out.append(override("transport.zenoh_config",
-                            str(Path(args.secure).resolve() / "{role}.json5")))
-        out.append("run.agents_per_process=1")  # credentials and ACL are per robot
-    return [*out, *args.set]
+    return [text for text, _ in labelled_overrides(args)]
 
+
+def mission_config(config: str | Path | None, overrides: Sequence[str],
+                   preset: str | None = None, radio_loss: float | None = None) -> Config:
+    """The resolved config of one mission (run id and folder filled), as ``launch.py`` makes
+    it; :class:`rant.core.config.ConfigError` on a bad key or value."""
+    return resolve(load_config(config, overrides, preset=preset), radio_loss)
 
 
 def _interrupt_on_sigterm() -> None:
@@ -86,14 +134,12 @@ def _interrupt_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry of ``launch.py``."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> Config:
+    """Check the flags and resolve the config; exits 2 with what to change."""
     if args.radio_loss is not None and not 0.0 <= args.radio_loss < 1.0:
-        parser.error(f"--radio-loss must be in [0, 1), got {args.radio_loss}")
+        parser.error(f"--radio-loss {args.radio_loss}: must be in [0, 1)")
     if args.robots is not None and args.robots < 1:
-        parser.error(f"--robots must be at least 1, got {args.robots}")
+        parser.error(f"--robots {args.robots}: must be at least 1")
     if args.secure and args.zenoh_config:
         parser.error("--secure and --zenoh-config both set the Zenoh config: give one")
     if args.secure and not (Path(args.secure) / "world.json5").is_file():
@@ -103,14 +149,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             Topology.from_listen(args.listen)
         except ValueError as exc:
-            parser.error(str(exc))
-    cfg = resolve(load_or_exit(args.config, overrides_from(args), parser.prog), args.radio_loss)
+            parser.error(f"--listen {args.listen}: {exc}")
+    cfg = load_or_error(parser, args.config, labelled_overrides(args), args.preset)
+    return resolve(cfg, args.radio_loss)
+
+
+def run_parsed(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """Run the mission ``args`` describe; the process exit code."""
+    from rant.analysis.mission import run_mission
+
+    cfg = check(args, parser)
     _interrupt_on_sigterm()
     try:
         results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
                               world_listen=args.listen, connect=args.connect)
     except LaunchError as exc:
-        print(f"launch.py: error: {exc}", file=sys.stderr)
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 1
     out = Path(cfg.run.out)
     if args.plots or args.rrd or args.viewer:
@@ -118,3 +172,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         write_extras(out, plots=args.plots, rrd=args.rrd, viewer=args.viewer)
     return 130 if results.get("stop_reason") == "interrupted" else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry of ``launch.py``."""
+    parser = build_parser()
+    return run_parsed(parser.parse_args(argv), parser)

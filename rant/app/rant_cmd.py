@@ -1,4 +1,5 @@
-"""The ``rant`` console script: ``rant experiment NAME`` and ``rant report DIR``.
+"""The ``rant`` console script: ``rant experiment NAME``, ``rant report DIR``, ``rant run``
+(the same as ``launch.py``) and ``rant config show``.
 
 Bad arguments print a message and exit with code 2; a finished experiment exits 0 even if
 some runs failed (they are in runs.csv and report.md), 1 if every run failed.
@@ -12,7 +13,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from rant.core.config import ConfigError, load_config
+from rant.app.cli import HelpFormatter, add_version, label_sets, load_or_error, name_flags
+from rant.core.config import ConfigError, available_presets, load_config
 
 
 def _int_list(text: str) -> list[int]:
@@ -42,19 +44,24 @@ def parser() -> argparse.ArgumentParser:
     """The argument parser of ``rant``."""
     from rant.experiments.definitions import NAMES
 
-    p = argparse.ArgumentParser(prog="rant", description="RANT experiments over seeds.")
+    p = argparse.ArgumentParser(prog="rant", description="RANT: one mission, the paper's "
+                                "studies over seeds, their reports, the resolved config.",
+                                formatter_class=HelpFormatter)
+    add_version(p)
     sub = p.add_subparsers(dest="command", required=True)
-    e = sub.add_parser("experiment", help="run one of the paper's studies over seeds")
+    e = sub.add_parser("experiment", help="run one of the paper's studies over seeds",
+                       formatter_class=HelpFormatter)
     e.add_argument("name", choices=NAMES)
     e.add_argument("--seeds", type=_positive(int), default=5, help="seeds per condition")
     e.add_argument("--first-seed", type=int, default=1, help="seeds are first..first+K-1")
     e.add_argument("--jobs", type=_positive(int), default=max(1, (os.cpu_count() or 2) // 2),
                    help="runs in parallel (each is several processes)")
     e.add_argument("--duration", type=_positive(float), default=None,
-                   help="simulated seconds per run (run.duration_s)")
-    e.add_argument("--out", type=Path, default=None, help="output folder")
+                   help="simulated seconds per run (run.duration_s; default 600 s)")
+    e.add_argument("--out", type=Path, default=None,
+                   help="output folder (default experiments/NAME)")
     e.add_argument("--robots-list", type=_int_list, default=None,
-                   help="team sizes for team-size, e.g. 1,3,5")
+                   help="team sizes for team-size (default 1,3,5)")
     e.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="SECTION.KEY=VALUE", help="config override for every run")
     e.add_argument("--config", default=None, help="base TOML config for every run")
@@ -65,10 +72,41 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--no-plots", action="store_true", help="skip the figures")
     e.add_argument("--retry-failed", action="store_true",
                    help="keep the runs OUT/runs.csv has as ok; run only failed or missing ones")
-    r = sub.add_parser("report", help="rebuild report.md and figures from an experiment folder")
-    r.add_argument("out", type=Path)
-    r.add_argument("--no-plots", action="store_true")
+    _add_preset_and_cluster(e)
+    r = sub.add_parser("report", help="rebuild report.md and figures from an experiment folder",
+                       formatter_class=HelpFormatter)
+    r.add_argument("out", type=Path, help="the folder 'rant experiment' wrote (runs.csv)")
+    r.add_argument("--no-plots", action="store_true", help="skip the figures")
+    _add_run_and_config(sub)
     return p
+
+
+def _add_preset_and_cluster(e: argparse.ArgumentParser) -> None:
+    e.add_argument("--preset", metavar="NAME",
+                   help="shipped parameter set under --config and --set for every run "
+                        f"(available: {', '.join(available_presets()) or 'none'})")
+    e.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run each run as a task on this Dask distributed scheduler's workers "
+                        "(their own hosts) instead of here; --jobs is then the cluster's")
+
+
+def _add_run_and_config(sub: argparse._SubParsersAction) -> None:
+    from rant.app.launch_cmd import add_arguments
+
+    run = sub.add_parser("run", help="run one mission (the same as launch.py)",
+                         description="Run one RANT mission.", formatter_class=HelpFormatter)
+    add_arguments(run)
+    c = sub.add_parser("config", help="the resolved configuration",
+                       formatter_class=HelpFormatter)
+    csub = c.add_subparsers(dest="config_command", required=True)
+    show = csub.add_parser("show", help="print the resolved config as TOML (loadable with "
+                           "--config)", formatter_class=HelpFormatter)
+    show.add_argument("--preset", metavar="NAME", help="shipped parameter set (available: "
+                      f"{', '.join(available_presets()) or 'none'})")
+    show.add_argument("--config", metavar="FILE", help="TOML file laid over the defaults")
+    show.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                      help="override one parameter (order: defaults < --preset < --config "
+                           "< --set)")
 
 
 def _experiment(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
@@ -78,27 +116,48 @@ def _experiment(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
         p.error("--first-seed must be >= 0")
     if args.robots_list and args.name != "team-size":
         p.error("--robots-list applies to team-size only")
-    overrides = list(args.overrides)
+    if args.scheduler and args.in_process:
+        p.error("--scheduler and --in-process: give one")
+    labelled = label_sets(args.overrides)
     if args.duration is not None:
-        overrides.append(f"run.duration_s={args.duration}")
+        labelled.append((f"run.duration_s={args.duration}", f"--duration {args.duration}"))
+    overrides = [t for t, _ in labelled]
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     try:
         specs = grid(args.name, seeds, overrides, args.robots_list)
-        cfg = load_config(args.config, specs[0].overrides)  # fail now, not in every run
+        # fail now, not in every run
+        cfg = load_config(args.config, specs[0].overrides, preset=args.preset)
         for s in specs[1:]:
-            load_config(args.config, s.overrides)
+            load_config(args.config, s.overrides, preset=args.preset)
     except (ConfigError, ValueError) as exc:
-        p.error(str(exc))
+        p.error(name_flags(str(exc), labelled))
     timeout = args.timeout or 3 * cfg.run.duration_s + 120
     out = args.out or Path("experiments") / args.name
-    execute = (InProcessExecutor(config=args.config) if args.in_process
-               else SubprocessExecutor(config=args.config, timeout_s=timeout))
     jobs = 1 if args.in_process else args.jobs
-    print(f"rant: {args.name}: {len(specs)} runs, {jobs} at a time, into {out}",
-          file=sys.stderr)
-    records, report = run_experiment(args.name, seeds, out, jobs, overrides,
-                                     args.robots_list, execute, plots=not args.no_plots,
-                                     retry_failed=args.retry_failed)
+    if args.scheduler:
+        from rant.experiments.cluster import ClusterError, DaskExecutor
+
+        try:
+            execute = DaskExecutor(args.scheduler, config=args.config, preset=args.preset,
+                                   timeout_s=timeout)
+        except ClusterError as exc:
+            p.error(f"--scheduler {args.scheduler}: {exc}")
+        jobs = len(specs)  # every run is submitted; the cluster's workers pace them
+        where = f"the Dask cluster at {args.scheduler} ({execute.slots()} slots)"
+    else:
+        execute = (InProcessExecutor(config=args.config, preset=args.preset) if args.in_process
+                   else SubprocessExecutor(config=args.config, timeout_s=timeout,
+                                           preset=args.preset))
+        where = f"{jobs} at a time"
+    print(f"rant: {args.name}: {len(specs)} runs, {where}, into {out}", file=sys.stderr)
+    try:
+        records, report = run_experiment(args.name, seeds, out, jobs, overrides,
+                                         args.robots_list, execute, plots=not args.no_plots,
+                                         retry_failed=args.retry_failed, preset=args.preset)
+    finally:
+        close = getattr(execute, "close", None)
+        if close is not None:
+            close()
     ok = sum(r["status"] == "ok" for r in records)
     print(f"rant: {ok}/{len(specs)} runs ok; report {report}", file=sys.stderr)
     return 0 if ok else 1
@@ -121,12 +180,32 @@ def _report(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
     return 0
 
 
+def _config_show(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    cfg = load_or_error(p, args.config, label_sets(args.set), args.preset)
+    sys.stdout.write(cfg.to_toml())
+    return 0
+
+
+def _subparser(p: argparse.ArgumentParser, *names: str) -> argparse.ArgumentParser:
+    """The subcommand parser at ``names`` (so its errors print its own usage)."""
+    for name in names:
+        action = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+        p = action.choices[name]
+    return p
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rant`` console script; returns the exit code."""
     p = parser()
     args = p.parse_args(argv)
     if args.command == "experiment":
-        return _experiment(args, p)
-    return _report(args, p)
+        return _experiment(args, _subparser(p, "experiment"))
+    if args.command == "run":
+        from rant.app.launch_cmd import run_parsed
+
+        return run_parsed(args, _subparser(p, "run"))
+    if args.command == "config":
+        return _config_show(args, _subparser(p, "config", "show"))
+    return _report(args, _subparser(p, "report"))
 
 

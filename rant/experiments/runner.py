@@ -45,8 +45,10 @@ class SubprocessExecutor:
     """Run each spec as ``python -m rant.experiments.worker`` with a wall-clock timeout."""
 
     def __init__(self, run_fn: str = DEFAULT_RUN_FN, config: str | None = None,
-                 timeout_s: float | None = None, tag: str | None = None) -> None:
+                 timeout_s: float | None = None, tag: str | None = None,
+                 preset: str | None = None) -> None:
         self.run_fn, self.config, self.timeout_s = run_fn, config, timeout_s
+        self.preset = preset
         self.tag = tag or uuid.uuid4().hex[:6]
         self._procs: set[subprocess.Popen] = set()
         self._lock = threading.Lock()
@@ -57,6 +59,7 @@ class SubprocessExecutor:
         job, result = run_dir / "job.json", run_dir / "job_result.json"
         result.unlink(missing_ok=True)
         job.write_text(json.dumps({"run_fn": self.run_fn, "config": self.config,
+                                   "preset": self.preset,
                                    "overrides": run_overrides(spec, run_dir, self.tag),
                                    "result": str(result)}), encoding="utf-8")
         log_path = run_dir / "worker.log"
@@ -105,14 +108,17 @@ def _last_error(log: Path) -> str:
 class InProcessExecutor:
     """Call the run function in this process (serial debugging path; no isolation)."""
 
-    def __init__(self, run_fn: str = DEFAULT_RUN_FN, config: str | None = None) -> None:
+    def __init__(self, run_fn: str = DEFAULT_RUN_FN, config: str | None = None,
+                 preset: str | None = None) -> None:
         self.run_fn, self.config, self.tag = run_fn, config, uuid.uuid4().hex[:6]
+        self.preset = preset
 
     def __call__(self, spec: RunSpec, run_dir: Path) -> dict[str, Any]:
         """Run ``spec`` into ``run_dir`` in this process."""
         from rant.core.config import load_config
 
-        cfg = load_config(self.config, run_overrides(spec, run_dir, self.tag))
+        cfg = load_config(self.config, run_overrides(spec, run_dir, self.tag),
+                          preset=self.preset)
         return dict(resolve(self.run_fn)(cfg, quiet=True))
 
 
@@ -220,12 +226,13 @@ def run_experiment(name: str, seeds: Sequence[int], out_dir: Path, jobs: int = 1
                    overrides: Sequence[str] = (), robots: Sequence[int] | None = None,
                    execute: Execute | None = None, progress: TextIO | None = sys.stderr,
                    plots: bool = True, retry_failed: bool = False,
-                   ) -> tuple[list[dict[str, Any]], Path]:
+                   preset: str | None = None) -> tuple[list[dict[str, Any]], Path]:
     """Grid, run, then write runs.csv, report.md and figures under ``out_dir``.
 
     Returns the records and the report's path. ``execute`` defaults to a
     :class:`SubprocessExecutor` calling ``rant.analysis.mission.run_mission``. ``retry_failed``
     keeps the runs ``out_dir/runs.csv`` already has as ok and runs only the others.
+    ``preset`` is recorded in experiment.json and given to the default executor.
     """
     from rant.experiments.definitions import experiment, grid
     from rant.experiments.report import write_report
@@ -235,12 +242,13 @@ def run_experiment(name: str, seeds: Sequence[int], out_dir: Path, jobs: int = 1
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "experiment.json").write_text(json.dumps(
         {"experiment": name, "seeds": list(seeds), "overrides": list(overrides),
+         "preset": preset,
          "robots": list(robots) if robots else None, "jobs": jobs,
          "runs": [s.name for s in specs]}, indent=1), encoding="utf-8")
     kept = kept_records(out_dir, specs) if retry_failed else {}
     todo = [s for s in specs if s.name not in kept]
-    fresh = {r["run_dir"]: r for r in run_specs(todo, out_dir, execute or SubprocessExecutor(),
-                                                jobs, progress)}
+    execute = execute or SubprocessExecutor(preset=preset)
+    fresh = {r["run_dir"]: r for r in run_specs(todo, out_dir, execute, jobs, progress)}
     by_name = {**kept, **{Path(str(k)).name: v for k, v in fresh.items()}}
     records = [by_name[s.name] for s in specs if s.name in by_name]
     write_csv(records, out_dir / "runs.csv")

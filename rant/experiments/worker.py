@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     _interrupt_on_sigterm()
     job = json.loads(Path(args[0]).read_text(encoding="utf-8"))
-    cfg = load_config(job.get("config") or None, job["overrides"])
+    cfg = load_config(job.get("config") or None, job["overrides"], preset=job.get("preset"))
     results = resolve(job.get("run_fn") or DEFAULT_RUN_FN)(cfg, quiet=True)
     out = Path(job["result"])
     tmp = out.with_suffix(".tmp")
