@@ -128,11 +128,22 @@ def _fmt(seconds: float) -> str:
 
 
 class Progress:
-    """One line per finished run on a stream: done/total, failures, elapsed, ETA."""
+    """One line per finished run: done/total, failures, elapsed, ETA.
+
+    In a pipe (and for tests, on any stream that is not a terminal) the lines are printed
+    as they come; on a terminal a tqdm bar of runs stays at the bottom and the lines
+    scroll above it.
+    """
 
     def __init__(self, total: int, stream: TextIO | None, clock: Callable[[], float]) -> None:
         self.total, self.stream, self.clock = total, stream, clock
         self.start, self.done, self.failed = clock(), 0, 0
+        self.bar: Any = None
+        if stream is not None and stream.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="run", desc="runs", file=stream,
+                            dynamic_ncols=True)
 
     def update(self, spec: RunSpec, record: dict[str, Any]) -> str:
         """Count ``record`` and print (and return) the progress line."""
@@ -144,9 +155,18 @@ class Progress:
         line = (f"[{self.done}/{self.total}] {spec.experiment} {spec.name}: {what} in "
                 f"{record['wall_s']:.1f} s | {self.failed} failed | elapsed {_fmt(elapsed)} "
                 f"| ETA {_fmt(eta)}")
-        if self.stream is not None:
+        if self.bar is not None:
+            self.bar.write(line, file=self.stream)
+            self.bar.set_postfix_str(f"{self.failed} failed", refresh=False)
+            self.bar.update(1)
+        elif self.stream is not None:
             print(line, file=self.stream, flush=True)
         return line
+
+    def close(self) -> None:
+        """Finish the bar, if any."""
+        if self.bar is not None:
+            self.bar.close()
 
 
 def derived_metrics(run_dir: Path) -> dict[str, float]:
@@ -207,6 +227,7 @@ def run_specs(specs: Sequence[RunSpec], out_dir: Path, execute: Execute, jobs: i
         print("interrupted: stopping runs in progress", file=sys.stderr)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        prog.close()
     return [records[k] for k in sorted(records)]
 
 

@@ -129,37 +129,78 @@ class Mission:
             c.signal_group(signal.SIGKILL)
 
 
+PIPE_PERIOD_S = 5.0  # s (wall): in a pipe or log file, one progress line this often
+
+
+class _Lines:
+    """A stream for tqdm that turns its in-place redraws into whole lines (pipes, logs)."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> None:
+        """Write each redraw of the bar as one line."""
+        for part in text.replace("\r", "\n").split("\n"):
+            if part.strip():
+                self.stream.write(part.rstrip() + "\n")
+
+    def flush(self) -> None:
+        """Flush the underlying stream."""
+        self.stream.flush()
+
+
+def _terminal(stream: TextIO) -> bool:
+    """True for a terminal with a width (a pty of 0 columns gets the pipe's lines)."""
+    try:
+        return stream.isatty() and os.get_terminal_size(stream.fileno()).columns > 0
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 class Progress:
-    """A progress line on stderr: in place on a terminal, every few seconds otherwise."""
+    """Mission progress on ``stream`` with tqdm: a bar redrawn in place on a terminal, a
+    plain line every :data:`PIPE_PERIOD_S` in a pipe.
+
+    The bar starts at the world's first PROGRESS message, so its rate (tqdm's smoothed
+    ticks per second, shown as x real time) and ETA come from the ticks the run is
+    making, not from the processes' start-up.
+    """
 
     def __init__(self, stream: TextIO, quiet: bool) -> None:
         self.stream = stream
         self.quiet = quiet
-        self.tty = stream.isatty()
-        self.last = 0.0
+        self.tty = _terminal(stream)
         self.t0 = time.monotonic()
+        self.bar: Any = None
+
+    def _open(self, tick: int, total: int, period: float) -> Any:
+        from tqdm import tqdm
+
+        where = "{l_bar}{bar}|" if self.tty else "{desc}: {percentage:3.0f}%"
+        return tqdm(total=total * period, initial=tick * period, unit="sim s",
+                    desc="mission", file=self.stream if self.tty else _Lines(self.stream),
+                    mininterval=0.1 if self.tty else PIPE_PERIOD_S, dynamic_ncols=self.tty,
+                    bar_format=where + " {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}"
+                                       "{postfix}]")
 
     def show(self, tick: int, total: int, live: int, hotspots: int, period: float) -> None:
         """Report the world's latest progress."""
         if self.quiet:
             return
-        now = time.monotonic()
-        if not self.tty and now - self.last < 5.0:
-            return
-        self.last = now
-        wall = now - self.t0
-        sim = tick * period
-        rtf = sim / wall if wall > 0 else 0.0
-        eta = (total - tick) * period / rtf if rtf > 0 else float("nan")
-        line = (f"tick {tick}/{total}  sim {sim:6.1f} s  {rtf:5.1f}x real time  "
-                f"robots {live}  hotspots {hotspots}  eta {eta:5.0f} s")
-        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
-        self.stream.flush()
+        if self.bar is None:
+            self.bar = self._open(tick, total, period)
+            self.last_tick = tick
+        rate = self.bar.format_dict.get("rate")  # sim seconds per wall second, smoothed
+        speed = f"{rate:.1f}x real time, " if rate else ""
+        self.bar.set_postfix_str(f"{speed}robots {live}, hotspots {hotspots}", refresh=False)
+        self.bar.update((tick - self.last_tick) * period)
+        self.last_tick = tick
 
     def end(self) -> None:
-        """Finish the in-place line."""
-        if self.tty and not self.quiet:
-            self.stream.write("\n")
+        """Finish the bar (its last line stays)."""
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) -> None:
