@@ -2,7 +2,8 @@
 
 ``grid`` (pure) expands an experiment into run specs; ``run_specs`` executes them;
 ``run_experiment`` does both and writes ``runs.csv``, ``report.md`` and figures.
-Command line: ``rant experiment NAME ...`` or ``python -m rant experiment NAME ...``.
+``rant.experiments.cluster.DaskExecutor`` runs them on a Dask cluster instead (imported
+only when asked: it needs distributed). Command line: ``rant experiment NAME ...``.
 """
 
 from rant.experiments.definitions import NAMES, Condition, Experiment, RunSpec, experiment, grid
