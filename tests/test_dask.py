@@ -101,7 +101,7 @@ def test_real_missions_on_the_cluster_give_the_local_results(client: Any,
     local, _ = run_experiment("coordination", [1], tmp_path / "local", 2, overrides,
                               execute=SubprocessExecutor(timeout_s=300.0), progress=None,
                               plots=False)
-    assert [r["status"] for r in remote] == ["ok", "ok"], [r["error"] for r in remote]
+    assert [r["status"] for r in remote + local] == ["ok"] * 4, [r["error"] for r in remote]
     for name in ("on-s001", "off-s001"):
         a, b = (json.loads((tmp_path / d / "runs" / name / "results.json").read_text())
                 for d in ("dask", "local"))
