@@ -35,7 +35,8 @@ class _Version(argparse.Action):
                  values: Any, option_string: str | None = None) -> None:
         from rant.provenance import describe
 
-        parser.exit(0, describe() + "\n")
+        print(describe())
+        parser.exit(0)
 
 
 def add_version(p: argparse.ArgumentParser) -> None:
