@@ -185,3 +185,50 @@ def test_retry_failed_reruns_only_the_failed_runs(tmp_path: Path) -> None:
     assert [Path(str(r["run_dir"])).name for r in records] == [
         "on-s001", "on-s002", "on-s003", "off-s001", "off-s002", "off-s003"]
     assert len(read_csv(tmp_path / "runs.csv")) == 6
+
+
+def test_preset_reaches_every_run_and_experiment_json(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    import json
+
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get(
+        "PYTHONPATH", "")]))
+    specs = grid("coordination", [1])[:1]
+    ex = SubprocessExecutor(run_fn="fake_missions:run", timeout_s=30.0, preset="paper")
+    records, _ = run_experiment("coordination", [1], tmp_path, execute=ex, progress=None,
+                                plots=False, preset="paper")
+    job = json.loads((tmp_path / "runs" / specs[0].name / "job.json").read_text())
+    assert job["preset"] == "paper" and records[0]["status"] == "ok"
+    assert json.loads((tmp_path / "experiment.json").read_text())["preset"] == "paper"
+
+
+def test_a_run_worker_stops_when_its_parent_dies(tmp_path: Path) -> None:
+    """An orphaned worker (its runner or Dask worker SIGKILLed) must not run on."""
+    import signal
+    import subprocess
+    import sys
+
+    import psutil
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    job = run_dir / "job.json"
+    spec = {"run_fn": "fake_missions:run", "config": None,
+            "overrides": ["run.seed=4", f'run.out="{run_dir}"'],
+            "result": str(run_dir / "r.json")}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get(
+        "PYTHONPATH", "")])}
+    # The parent writes the job with its pid, as SubprocessExecutor does, then starts it.
+    parent = subprocess.Popen(
+        [sys.executable, "-c", "import json, os, subprocess, sys; "
+         f"job = {spec!r}; job['parent_pid'] = os.getpid(); "
+         f"open({str(job)!r}, 'w').write(json.dumps(job)); "
+         "p = subprocess.Popen([sys.executable, '-m', 'rant.experiments.worker', "
+         f"{str(job)!r}], start_new_session=True); print(p.pid, flush=True); p.wait()"],
+        stdout=subprocess.PIPE, text=True, env=env)
+    assert parent.stdout is not None
+    worker = psutil.Process(int(parent.stdout.readline()))
+    assert worker.is_running()  # seed 4 of fake_missions hangs: only a signal ends it
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    worker.wait(timeout=30)  # raises psutil.TimeoutExpired if the orphan runs on

@@ -59,7 +59,7 @@ class SubprocessExecutor:
         job, result = run_dir / "job.json", run_dir / "job_result.json"
         result.unlink(missing_ok=True)
         job.write_text(json.dumps({"run_fn": self.run_fn, "config": self.config,
-                                   "preset": self.preset,
+                                   "preset": self.preset, "parent_pid": os.getpid(),
                                    "overrides": run_overrides(spec, run_dir, self.tag),
                                    "result": str(result)}), encoding="utf-8")
         log_path = run_dir / "worker.log"

@@ -45,9 +45,13 @@ def _interrupt_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def _stop_with_parent() -> None:
-    """SIGTERM this process (so the mission stops its children) once its parent is gone."""
-    parent = os.getppid()
+def _stop_with_parent(parent: int | None) -> None:
+    """SIGTERM this process (so the mission stops its children) once its parent is gone.
+
+    ``parent`` is the pid the job file names (the runner writes its own): read here, the
+    parent could already be gone, as when a worker is killed while this one starts.
+    """
+    parent = parent or os.getppid()
 
     def watch() -> None:
         while os.getppid() == parent:
@@ -61,8 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run the job described by the JSON file ``argv[0]``; 0 on success."""
     args = sys.argv[1:] if argv is None else argv
     _interrupt_on_sigterm()
-    _stop_with_parent()
     job = json.loads(Path(args[0]).read_text(encoding="utf-8"))
+    _stop_with_parent(job.get("parent_pid"))
     cfg = load_config(job.get("config") or None, job["overrides"], preset=job.get("preset"))
     results = resolve(job.get("run_fn") or DEFAULT_RUN_FN)(cfg, quiet=True)
     out = Path(job["result"])
