@@ -17,11 +17,7 @@ below are loaded on first use (PEP 562).
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from rant.app.api import ExperimentResults, load, load_experiment, run
-    from rant.launch.schema import Results
+from typing import Any
 
 # public name -> module holding it
 _LAZY = {

@@ -28,7 +28,7 @@ class _Block(msgspec.Struct, frozen=True, kw_only=True):
     """Base of every block: frozen, keyword-only."""
 
 
-class Metrics(_Block):
+class Metrics(_Block, frozen=True, kw_only=True):
     """The paper's coverage metrics from the final maps (None where undefined)."""
 
     world_coverage: float | None = None
@@ -46,7 +46,7 @@ class Metrics(_Block):
     samples: int | None = None
 
 
-class LocalisationStats(_Block):
+class LocalisationStats(_Block, frozen=True, kw_only=True):
     """Position error of the estimate against the truth, metres (paper eq. 10)."""
 
     mae_m: float | None = None
@@ -55,13 +55,13 @@ class LocalisationStats(_Block):
     samples: int = 0
 
 
-class Localisation(LocalisationStats):
+class Localisation(LocalisationStats, frozen=True, kw_only=True):
     """Team-pooled error plus the same per robot (keys are robot ids as strings)."""
 
     per_robot: dict[str, LocalisationStats] = {}
 
 
-class MessageCounts(_Block):
+class MessageCounts(_Block, frozen=True, kw_only=True):
     """Radio messages of one process (or summed over all)."""
 
     sent: int | None = 0
@@ -70,27 +70,27 @@ class MessageCounts(_Block):
     lost_in_transit: int | None = 0
 
 
-class Messages(MessageCounts):
+class Messages(MessageCounts, frozen=True, kw_only=True):
     """Totals plus the counts per process (``world``, ``supervisor``, ``agent-K``)."""
 
     per_process: dict[str, MessageCounts] = {}
 
 
-class RobotEvent(_Block):
+class RobotEvent(_Block, frozen=True, kw_only=True):
     """A robot lost or joined at a tick."""
 
     robot: int
     tick: int
 
 
-class SupervisorEvent(_Block):
+class SupervisorEvent(_Block, frozen=True, kw_only=True):
     """The world saw the supervisor ``lost`` or ``rejoined`` at a tick."""
 
     event: str
     tick: int
 
 
-class SupervisorResume(_Block):
+class SupervisorResume(_Block, frozen=True, kw_only=True):
     """How a restarted supervisor resumed from its checkpoint and journal."""
 
     from_tick: int
@@ -98,14 +98,14 @@ class SupervisorResume(_Block):
     resumed_at_tick: int
 
 
-class SupervisorRestart(_Block):
+class SupervisorRestart(_Block, frozen=True, kw_only=True):
     """A crashed supervisor restarted by the launcher."""
 
     exit_code: int
     wall_s: float
 
 
-class Results(_Block):
+class Results(_Block, frozen=True, kw_only=True):
     """Everything ``results.json`` holds; attribute access (``res.metrics.blob_recall``)."""
 
     schema_version: int = 0
@@ -160,7 +160,7 @@ class Results(_Block):
 
     def to_frame(self) -> Any:
         """A one-row ``pandas.DataFrame`` of :meth:`flat` (pandas is imported here only)."""
-        import pandas as pd
+        import pandas as pd  # type: ignore[import-untyped]
 
         return pd.DataFrame([self.flat()])
 
