@@ -34,7 +34,8 @@ def test_one_process_equals_processes_in_rain_with_radio_loss(tmp_path: Path) ->
     for other in (one, hosted):
         for key in ("metrics", "localisation", "hotspots_found", "ticks", "robots_lost"):
             assert other[key] == procs[key], key
-        assert other["messages"]["per_process"] == procs["messages"]["per_process"]
+        assert other["messages"] == procs["messages"]
+        assert other["digests"] == procs["digests"]
     # One child ran the whole mission: no world, supervisor or agent process of its own.
     assert not (tmp_path / "one" / "logs" / "world.log").exists()
     assert (tmp_path / "one" / "logs" / "mission.log").exists()

@@ -49,8 +49,10 @@ class SubprocessExecutor:
     """Run each spec as ``python -m rant.experiments.worker`` with a wall-clock timeout."""
 
     def __init__(self, run_fn: str = DEFAULT_RUN_FN, config: str | None = None,
-                 timeout_s: float | None = None, tag: str | None = None) -> None:
+                 timeout_s: float | None = None, tag: str | None = None,
+                 preset: str | None = None) -> None:
         self.run_fn, self.config, self.timeout_s = run_fn, config, timeout_s
+        self.preset = preset
         self.tag = tag or uuid.uuid4().hex[:6]
         self._procs: set[subprocess.Popen] = set()
         self._lock = threading.Lock()
@@ -61,6 +63,7 @@ class SubprocessExecutor:
         job, result = run_dir / "job.json", run_dir / "job_result.json"
         result.unlink(missing_ok=True)
         job.write_text(json.dumps({"run_fn": self.run_fn, "config": self.config,
+                                   "preset": self.preset, "parent_pid": os.getpid(),
                                    "overrides": run_overrides(spec, run_dir, self.tag),
                                    "result": str(result)}), encoding="utf-8")
         log_path = run_dir / "worker.log"
@@ -109,14 +112,17 @@ def _last_error(log: Path) -> str:
 class InProcessExecutor:
     """Call the run function in this process (serial debugging path; no isolation)."""
 
-    def __init__(self, run_fn: str = DEFAULT_RUN_FN, config: str | None = None) -> None:
+    def __init__(self, run_fn: str = DEFAULT_RUN_FN, config: str | None = None,
+                 preset: str | None = None) -> None:
         self.run_fn, self.config, self.tag = run_fn, config, uuid.uuid4().hex[:6]
+        self.preset = preset
 
     def __call__(self, spec: RunSpec, run_dir: Path) -> dict[str, Any]:
         """Run ``spec`` into ``run_dir`` in this process."""
         from rant.core.config import load_config
 
-        cfg = load_config(self.config, run_overrides(spec, run_dir, self.tag))
+        cfg = load_config(self.config, run_overrides(spec, run_dir, self.tag),
+                          preset=self.preset)
         return dict(resolve(self.run_fn)(cfg, quiet=True))
 
 
@@ -126,11 +132,22 @@ def _fmt(seconds: float) -> str:
 
 
 class Progress:
-    """One line per finished run on a stream: done/total, failures, elapsed, ETA."""
+    """One line per finished run: done/total, failures, elapsed, ETA.
+
+    In a pipe (and for tests, on any stream that is not a terminal) the lines are printed
+    as they come; on a terminal a tqdm bar of runs stays at the bottom and the lines
+    scroll above it.
+    """
 
     def __init__(self, total: int, stream: TextIO | None, clock: Callable[[], float]) -> None:
         self.total, self.stream, self.clock = total, stream, clock
         self.start, self.done, self.failed = clock(), 0, 0
+        self.bar: Any = None
+        if stream is not None and stream.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="run", desc="runs", file=stream,
+                            dynamic_ncols=True)
 
     def update(self, spec: RunSpec, record: dict[str, Any]) -> str:
         """Count ``record`` and print (and return) the progress line."""
@@ -142,9 +159,18 @@ class Progress:
         line = (f"[{self.done}/{self.total}] {spec.experiment} {spec.name}: {what} in "
                 f"{record['wall_s']:.1f} s | {self.failed} failed | elapsed {_fmt(elapsed)} "
                 f"| ETA {_fmt(eta)}")
-        if self.stream is not None:
+        if self.bar is not None:
+            self.bar.write(line, file=self.stream)
+            self.bar.set_postfix_str(f"{self.failed} failed", refresh=False)
+            self.bar.update(1)
+        elif self.stream is not None:
             print(line, file=self.stream, flush=True)
         return line
+
+    def close(self) -> None:
+        """Finish the bar, if any."""
+        if self.bar is not None:
+            self.bar.close()
 
 
 def derived_metrics(run_dir: Path) -> dict[str, float]:
@@ -205,6 +231,7 @@ def run_specs(specs: Sequence[RunSpec], out_dir: Path, execute: Execute, jobs: i
         print("interrupted: stopping runs in progress", file=sys.stderr)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        prog.close()
     return [records[k] for k in sorted(records)]
 
 
@@ -225,14 +252,15 @@ def run_experiment(name: str | Experiment, seeds: Sequence[int], out_dir: Path, 
                    execute: Execute | None = None, progress: TextIO | None = sys.stderr,
                    plots: bool = True, retry_failed: bool = False,
                    analysis: Analysis | None = None, at: Sequence[float] = (),
-                   ) -> tuple[list[dict[str, Any]], Path]:
+                   preset: str | None = None) -> tuple[list[dict[str, Any]], Path]:
     """Grid, run, then write runs.csv, report.md and figures under ``out_dir``.
 
     ``name`` is a named study or an :class:`Experiment` (a sweep). Returns the records and
     the report's path. ``execute`` defaults to a :class:`SubprocessExecutor` calling
     ``rant.analysis.mission.run_mission``. ``retry_failed`` keeps the runs
     ``out_dir/runs.csv`` already has as ok and runs only the others. ``analysis`` and ``at``
-    go to :func:`rant.experiments.report.write_report` (and into experiment.json).
+    go to :func:`rant.experiments.report.write_report` (and into experiment.json);
+    ``preset`` is recorded in experiment.json and given to the default executor.
     """
     from rant.experiments.definitions import experiment, grid
     from rant.experiments.report import write_report
@@ -242,6 +270,7 @@ def run_experiment(name: str | Experiment, seeds: Sequence[int], out_dir: Path, 
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "experiment.json").write_text(json.dumps(
         {"experiment": exp.name, "seeds": list(seeds), "overrides": list(overrides),
+         "preset": preset,
          "robots": list(robots) if robots else None, "jobs": jobs,
          "grid": {k: list(v) for k, v in exp.grid} or None,
          "description": exp.description if exp.grid else None,
@@ -249,8 +278,8 @@ def run_experiment(name: str | Experiment, seeds: Sequence[int], out_dir: Path, 
          "runs": [s.name for s in specs]}, indent=1), encoding="utf-8")
     kept = kept_records(out_dir, specs) if retry_failed else {}
     todo = [s for s in specs if s.name not in kept]
-    fresh = {r["run_dir"]: r for r in run_specs(todo, out_dir, execute or SubprocessExecutor(),
-                                                jobs, progress)}
+    execute = execute or SubprocessExecutor(preset=preset)
+    fresh = {r["run_dir"]: r for r in run_specs(todo, out_dir, execute, jobs, progress)}
     by_name = {**kept, **{Path(str(k)).name: v for k, v in fresh.items()}}
     records = [by_name[s.name] for s in specs if s.name in by_name]
     write_csv(records, out_dir / "runs.csv")
