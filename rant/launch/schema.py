@@ -151,8 +151,9 @@ class Results(_Block, frozen=True, kw_only=True):
         return cls.from_dict(json.loads(p.read_text(encoding="utf-8")))
 
     def to_dict(self) -> dict[str, Any]:
-        """The plain dict ``results.json`` holds."""
-        return msgspec.to_builtins(self)
+        """The plain dict ``results.json`` holds (lists, not tuples: the same value a reader
+        of the file gets back)."""
+        return _lists(msgspec.to_builtins(self))
 
     def flat(self) -> dict[str, Any]:
         """Dotted keys (``metrics.f1``, ``localisation.per_robot.3.mae_m``), as in runs.csv."""
@@ -197,3 +198,12 @@ def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[dotted] = value
     return out
+
+
+def _lists(obj: Any) -> Any:
+    """Tuples (the schema's immutable sequences) as lists, recursively, as JSON has them."""
+    if isinstance(obj, dict):
+        return {k: _lists(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_lists(v) for v in obj]
+    return obj
