@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pymunk
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from world.geometry import ray_box, ray_circle
@@ -39,10 +39,10 @@ def _clip(t: float) -> float:
 def test_ray_circle_matches_pymunk(ox: float, oy: float, a: float, cx: float, cy: float,
                                    r: float) -> None:
     """Vectorised circle cast equals pymunk's query for rays starting outside the circle."""
-    if math.hypot(ox - cx, oy - cy) < r + 1e-6:
-        return  # a sensor inside a shape is not a state the world produces
-    if abs(abs((cx - ox) * math.sin(a) - (cy - oy) * math.cos(a)) - r) < 1e-9:
-        return  # grazing rays: hit or miss is decided by rounding in either cast
+    # A sensor inside a shape is not a state the world produces (the inside case has its
+    # own test below); for grazing rays hit or miss is decided by rounding in either cast.
+    assume(math.hypot(ox - cx, oy - cy) >= r + 1e-6)
+    assume(abs(abs((cx - ox) * math.sin(a) - (cy - oy) * math.cos(a)) - r) >= 1e-9)
     ref = _pymunk_distance(pymunk.Circle(SPACE.static_body, r, (cx, cy)), (ox, oy), a)
     got = _clip(float(ray_circle(np.array(ox), np.array(oy), np.array(math.cos(a)),
                                  np.array(math.sin(a)), np.array(cx), np.array(cy),
@@ -61,8 +61,7 @@ def test_ray_box_matches_pymunk(ox: float, oy: float, a: float, bx: float, by: f
     cb, sb = math.cos(b), math.sin(b)
     lx = (ox - bx) * cb + (oy - by) * sb
     ly = (oy - by) * cb - (ox - bx) * sb
-    if abs(lx) < hx + 1e-6 and abs(ly) < hy + 1e-6:
-        return
+    assume(abs(lx) >= hx + 1e-6 or abs(ly) >= hy + 1e-6)  # ray starting inside the box
     corners = [(sx * hx, sy * hy) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
     verts = [(bx + u * cb - v * sb, by + u * sb + v * cb) for u, v in corners]
     ref = _pymunk_distance(pymunk.Poly(SPACE.static_body, verts), (ox, oy), a)
