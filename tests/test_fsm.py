@@ -160,16 +160,29 @@ def test_blocked_sample_ends_the_survey_without_a_claim(cfg: Config) -> None:
 
 
 def test_recover_times_out(cfg: Config) -> None:
-    """RECOVER ends after its timeout even if the robot could not get away."""
+    """RECOVER lasts its whole timeout when the robot cannot get away, then ends in EXPLORE."""
     p = cfg.agent.fsm
-    fsm, clock, pose = make_fsm(cfg), Clock(0.5), Pose(0.0, 0.0, 0.0)
+    dt = 0.5
+    fsm, clock, pose = make_fsm(cfg), Clock(dt), Pose(0.0, 0.0, 0.0)
     enter_blob(fsm, clock, pose)
     for _ in range(p.blob_exit_count):
         fsm.step(clock(), pose, CLEAR, [sample(0.0, 0.0, 0.0)], W)
     assert fsm.mode == RECOVER
-    moving = [Pose(0.0, 0.01 * k, 0.0) for k in range(int(p.recover_timeout_s / 0.5) + 2)]
-    modes = [fsm.step(clock(), q, CLEAR, [], W).mode for q in moving]
-    assert modes[0] == RECOVER and modes[-1] == EXPLORE
+    entered = clock.t
+    # Creeping: far enough each step not to count as wedged, never recover_min_dist_m away.
+    creep = 1.5 * p.stuck_pos_eps_m
+    steps = int(p.recover_timeout_s / dt) + 2
+    assert steps * creep < p.recover_min_dist_m
+    times, modes = [], []
+    for k in range(1, steps + 1):
+        t = clock()
+        times.append(t - entered)
+        modes.append(fsm.step(t, Pose(0.0, creep * k, 0.0), CLEAR, [], W).mode)
+    before = [m for s, m in zip(times, modes, strict=True) if s < p.recover_timeout_s - 1e-9]
+    after = [m for s, m in zip(times, modes, strict=True) if s >= p.recover_timeout_s + 1e-9]
+    assert len(before) >= 2 and after  # the script spans both sides of the timeout
+    assert set(before) == {RECOVER}
+    assert set(after) == {EXPLORE}
 
 
 def test_blob_steers_to_best_point_and_slows_with_heading_error(cfg: Config) -> None:

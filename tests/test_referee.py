@@ -46,14 +46,36 @@ def test_sample_response_is_field_value_and_gradient() -> None:
     assert ref.maps.C[j, i] == 1 and ref.maps.V[j, i] and ref.maps.P[j, i] == 1.0
 
 
-def test_sample_noise_is_seeded() -> None:
-    """With noise on, responses scatter around R_g with the configured sigma."""
-    ref = _ref("supervisor.sample_noise_sigma=0.05")
+def _noisy_responses(seed: int, n: int = 400) -> tuple[np.ndarray, float]:
+    """``n`` noisy answers at one point from a referee of run seed ``seed``, and R_g there.
+
+    The field is pinned (``field_seed``, fixed centres, no field noise), so only the
+    sample-noise stream can tell two seeds apart.
+    """
+    ref = _ref("supervisor.sample_noise_sigma=0.05", "supervisor.gradient_noise_sigma=0.05",
+               "supervisor.field_seed=0", seed=seed)
     x, y = CENTRES[0]
-    rs = [r.r for r in ref.handle(0, [_req(0, k, x, y) for k in range(400)], LIVE)]
+    out = ref.handle(0, [_req(0, k, x, y) for k in range(n)], LIVE)
     i, j = ref.field.grid.index(x, y)
-    assert np.mean(rs) == pytest.approx(ref.field.R[j, i], abs=0.01)
-    assert np.std(rs) == pytest.approx(0.05, rel=0.15)
+    return np.array([(r.r, r.gx, r.gy) for r in out]), float(ref.field.R[j, i])
+
+
+def test_sample_noise_is_seeded() -> None:
+    """Noise comes from the run seed: the same seed gives the same draws bit for bit, another
+    seed other draws; both scatter around R_g with the configured sigma."""
+    a, r_true = _noisy_responses(seed=4)
+    b, r_same = _noisy_responses(seed=4)
+    c, r_other = _noisy_responses(seed=5)
+    assert r_same == r_true == r_other  # one field: the differences below are the noise's
+    assert np.array_equal(a, b)
+    # Another seed: every value and gradient component differs (a float draw repeating
+    # by chance has probability ~0); the point's gradient noise is seeded too.
+    assert not np.any(a == c)
+    for rs in (a[:, 0], c[:, 0]):
+        assert np.mean(rs) == pytest.approx(r_true, abs=0.01)
+        assert np.std(rs) == pytest.approx(0.05, rel=0.15)
+    # The two seeds' noise is independent, not a shifted copy: correlation near 0.
+    assert abs(np.corrcoef(a[:, 0], c[:, 0])[0, 1]) < 0.2
 
 
 def test_bullseye_validation_blocks_and_rejects() -> None:
