@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from agent_loop import to_sensors
+from agent_loop import run_loop, to_sensors
 
 from agent.brain import Brain
 from rant.core.config import Config, load_config, with_overrides
@@ -88,18 +88,44 @@ def test_localisation_none_never_requests_and_stays_explore(cfg: Config) -> None
     assert brain.pose is None
 
 
-@pytest.mark.parametrize("mode", ["odometry", "gps", "truth"])
-def test_other_localisation_modes_give_estimates(cfg: Config, mode: str) -> None:
-    """odometry, gps and truth each produce a pose (truth only from the oracle field)."""
-    brain = Brain(with_overrides(cfg, [f"run.localisation={mode}"]), 0, SEED)
-    s = still(0)
-    if mode == "truth":
-        s = Sensors(tick=0, robot=0, enc_l=0.0, enc_r=0.0, compass=0.0, ir=[0.0] * 16,
-                    n_down=0, truth=[0.1, 0.2, 0.3])
-    brain.step(s, [], None)
+def test_gps_mode_is_as_good_as_one_fix(cfg: Config) -> None:
+    """gps holds the last raw fix: on fix ticks the error is the GPS noise (per-axis sigma
+    recovered from the 2-D error), in between it is staler."""
+    c = with_overrides(cfg, ["run.localisation=gps"])
+    err = run_loop(c, SEED, 40.0).err
+    assert not np.isnan(err).any()  # an estimate from the first tick on
+    every = round(c.world.sensors.gps_period_s / c.clock.period_s)
+    fixes = np.zeros(err.size, dtype=bool)
+    fixes[::every] = True
+    sigma = c.world.sensors.gps_sigma_m
+    # E[e^2] = 2 sigma^2 for N(0, sigma^2) on each axis; ~150 fixes give sigma within ~6 %.
+    assert np.sqrt(np.mean(err[fixes] ** 2) / 2) == pytest.approx(sigma, rel=0.2)
+    assert err[~fixes].mean() > err[fixes].mean()
+
+
+def test_odometry_mode_starts_on_a_fix_and_drifts(cfg: Config) -> None:
+    """odometry dead-reckons from the first fix: near the truth at first, then its error
+    grows with the distance driven (slip is never corrected)."""
+    c = with_overrides(cfg, ["run.localisation=odometry"])
+    err = run_loop(c, SEED, 40.0).err
+    assert not np.isnan(err).any()
+    sigma = c.world.sensors.gps_sigma_m
+    assert err[0] < 4 * sigma  # the first GPS fix
+    first = err[: round(2.0 / c.clock.period_s)].mean()
+    assert err[err.size // 2:].mean() > max(3 * first, 5 * sigma)
+
+
+def test_truth_mode_is_exact(cfg: Config) -> None:
+    """truth (the oracle) is the world's true pose at every tick, bit for bit."""
+    c = with_overrides(cfg, ["run.localisation=truth"])
+    err = run_loop(c, SEED, 10.0).err
+    assert err.size == round(10.0 / c.clock.period_s) and np.all(err == 0.0)
+    brain = Brain(c, 0, SEED)
+    brain.step(Sensors(tick=0, robot=0, enc_l=0.0, enc_r=0.0, compass=0.0, ir=[0.0] * 16,
+                       n_down=0, gps=[3.0, 3.0], truth=[0.1, 0.2, 0.3]), [], None)
     assert brain.pose is not None
-    if mode == "truth":
-        assert (brain.pose.x, brain.pose.y) == (0.1, 0.2)
+    assert (brain.pose.x, brain.pose.y) == (0.1, 0.2)  # the truth, not the (wrong) GPS fix
+    assert brain.pose.theta == pytest.approx(0.3, abs=1e-12)
 
 
 def test_lost_and_late_responses_never_block(cfg: Config) -> None:
