@@ -1,0 +1,108 @@
+"""Supervisor crash recovery files (supervisor/checkpoint.py): journal records survive
+whole or not at all, a torn last record is cut, snapshots are atomic."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from supervisor.checkpoint import (
+    JOURNAL,
+    KIND_CMD,
+    KIND_DONE,
+    KIND_TICK,
+    KIND_UP,
+    SNAPSHOT,
+    Journal,
+    recover,
+    save_snapshot,
+)
+
+Rec = tuple[int, int, bytes]  # kind, tick, payload
+records = st.lists(st.tuples(st.sampled_from([KIND_TICK, KIND_CMD, KIND_UP, KIND_DONE]),
+                             st.integers(-1, 2**40), st.binary(max_size=64)), max_size=30)
+
+
+def _write(run_dir: Path, recs: list[Rec]) -> list[int]:
+    """Journal ``recs``; the file size after each record."""
+    j = Journal(run_dir)
+    ends = []
+    for kind, tick, payload in recs:
+        j.add(kind, payload, tick)
+        ends.append((run_dir / JOURNAL).stat().st_size)
+    j.close()
+    return ends
+
+
+@settings(max_examples=60, deadline=None)
+@given(recs=records)
+def test_journal_round_trip(tmp_path_factory: pytest.TempPathFactory, recs: list[Rec]) -> None:
+    """Every record comes back, in order, as (kind, tick, payload)."""
+    run = tmp_path_factory.mktemp("run")
+    _write(run, recs)
+    assert recover(run).records == recs
+
+
+@settings(max_examples=60, deadline=None)
+@given(recs=records.filter(bool), data=st.data())
+def test_a_journal_cut_anywhere_recovers_every_whole_record_before_the_cut(
+        tmp_path_factory: pytest.TempPathFactory, recs: list[Rec], data: st.DataObject) -> None:
+    """A crash mid-write leaves a prefix of the file: exactly the records that end at or
+    before the cut are recovered, and nothing of the torn one."""
+    run = tmp_path_factory.mktemp("run")
+    ends = _write(run, recs)
+    path = run / JOURNAL
+    raw = path.read_bytes()
+    cut = data.draw(st.integers(0, len(raw)), label="cut")
+    path.write_bytes(raw[:cut])
+    whole = sum(1 for e in ends if e <= cut)
+    assert recover(run).records == recs[:whole]
+
+
+def test_every_cut_inside_the_last_record_keeps_all_the_others(tmp_path: Path) -> None:
+    """Cutting the last record at each of its bytes (header and payload) keeps the rest."""
+    recs = [(KIND_TICK, -1, b"tick 5"), (KIND_UP, -1, b"sample"), (KIND_DONE, 5, b"\x00" * 8),
+            (KIND_CMD, -1, b"a wheel command of some length")]
+    ends = _write(tmp_path, recs)
+    raw = (tmp_path / JOURNAL).read_bytes()
+    for cut in range(ends[-2], ends[-1]):
+        (tmp_path / JOURNAL).write_bytes(raw[:cut])
+        assert recover(tmp_path).records == recs[:-1], cut
+
+
+def test_restart_empties_and_append_continues(tmp_path: Path) -> None:
+    """restart() (after a snapshot) empties the journal; a resumed process appends."""
+    j = Journal(tmp_path)
+    j.add(KIND_TICK, b"old")
+    j.restart()
+    j.add(KIND_TICK, b"new", 7)
+    j.close()
+    j.close()  # idempotent
+    again = Journal(tmp_path, append=True)
+    again.add(KIND_DONE, b"", 7)
+    again.close()
+    assert recover(tmp_path).records == [(KIND_TICK, 7, b"new"), (KIND_DONE, 7, b"")]
+    Journal(tmp_path).close()  # a fresh (not resumed) supervisor starts empty
+    assert recover(tmp_path).records == []
+
+
+def test_snapshot_round_trip_and_no_files(tmp_path: Path) -> None:
+    """No files: no state, no records. A snapshot comes back equal."""
+    empty = recover(tmp_path)
+    assert empty.state is None and empty.records == []
+    state = {"tick": 62, "counters": [1, 2, 3], "rng": {"state": 2**100}}
+    save_snapshot(tmp_path, state)
+    assert recover(tmp_path).state == state
+    assert sorted(p.name for p in tmp_path.iterdir()) == [SNAPSHOT]
+
+
+def test_a_snapshot_torn_mid_write_leaves_the_previous_one(tmp_path: Path) -> None:
+    """A crash while pickling leaves only the temporary file: the last good snapshot wins."""
+    save_snapshot(tmp_path, {"tick": 62})
+    blob = pickle.dumps({"tick": 124, "big": list(range(1000))})
+    (tmp_path / (SNAPSHOT + ".tmp")).write_bytes(blob[: len(blob) // 2])
+    assert recover(tmp_path).state == {"tick": 62}
