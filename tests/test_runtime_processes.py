@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from runtime_helpers import finish, observed_launch, pid_alive, pids, results
 
@@ -27,17 +28,26 @@ def _cfg(tmp: Path, *extra: str):
 def test_five_agent_processes_see_every_tick_once_in_order(tmp_path: Path) -> None:
     cfg = _cfg(tmp_path, "run.robots=5", "run.duration_s=32.0", 'run.weather="rain"')
     res = run_mission(cfg, quiet=True)
-    assert res["ticks"] == 1000 and res["stop_reason"] in ("time_limit", "all_hotspots")
-    for r in range(5):
-        agent = res["messages"]["per_process"][f"agent-{r}"]
-        assert agent is not None
-    import json
-
+    ticks = res["ticks"]
+    assert ticks == 1000 and res["stop_reason"] in ("time_limit", "all_hotspots")
+    per = res["messages"]["per_process"]
+    assert set(per) == {"world", "supervisor", *(f"agent-{r}" for r in range(5))}
+    every = round(cfg.agent.telemetry_period_s / cfg.clock.period_s)
     for r in range(5):
         st = json.loads((tmp_path / "proc" / f"agent-{r}.json").read_text())
+        # Each tick handled once, from 0, in order: ticks_handled steps of +1 from 0 end
+        # one past the world's last tick, with none seen twice and none skipped.
         assert st["first_tick"] == 0
-        assert st["ticks_handled"] == res["ticks"]
-        assert st["duplicate_ticks"] == 0
+        assert st["ticks_handled"] == ticks and st["ticks"] == ticks
+        assert st["duplicate_ticks"] == 0 and st["ticks_skipped"] == 0
+        assert st["lost_in_transit"] == 0
+        assert per[f"agent-{r}"]["sent"] > 0 and per[f"agent-{r}"]["digest"] != "00" * 16
+        # The mind itself saw them in order: its estimate is logged every telemetry tick.
+        with np.load(tmp_path / f"agent_{r}" / f"belief_robot{r}.npz") as b:
+            logged = b["trajectory_est"][:, 0]
+        assert np.array_equal(logged, every * np.arange(logged.size))
+        if res["stop_reason"] == "time_limit":
+            assert logged.size == -(-ticks // every)
     assert res["messages"]["dropped"] > 0  # rain's radio loss is active
     assert res["messages"]["lost_in_transit"] == 0
 
@@ -79,17 +89,33 @@ def test_sigkilled_agent_is_reported_and_run_completes(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_on_launch_stops_every_child_and_writes_results(tmp_path: Path) -> None:
-    with observed_launch(tmp_path, "ctrlc1", 3, "--duration", "600") as (obs, proc):
-        obs.wait_tick(50, timeout=60)
+    # A mission short enough to reach its time limit within finish()'s timeout: a Ctrl-C
+    # that did not stop the world would end it with "time_limit" at the full tick count.
+    duration = 60.0
+    full = round(duration / load_config().clock.period_s)
+    with observed_launch(tmp_path, "ctrlc1", 3, "--duration", str(duration)) as (obs, proc):
+        seen = obs.wait_tick(50, timeout=60)
         children = pids(tmp_path)
         proc.send_signal(signal.SIGINT)
         code = finish(proc, timeout=60)
     assert code == 130
-    assert len(children) == 5
+    assert set(children) == {"world", "supervisor", "agent-0", "agent-1", "agent-2"}
     assert not [name for name, pid in children.items() if pid_alive(pid)]
     res = results(tmp_path)
     assert res["stop_reason"] == "interrupted"
-    assert 50 <= res["ticks"] < 600 / 0.032
+    world = json.loads((tmp_path / "proc" / "world.json").read_text())
+    assert world["stop_reason"] == "interrupted"  # the world stopped on the signal itself
+    assert seen <= res["ticks"] < full
+    # Every child wrote its outputs on the way down: the world its completed ticks, the
+    # others at most the tick the world was in when it stopped (res["ticks"] itself).
+    with np.load(tmp_path / "trajectories_true.npz") as tr:
+        assert tr["x"].shape == (3, res["ticks"])
+    sup = json.loads((tmp_path / "proc" / "supervisor.json").read_text())
+    assert seen <= sup["ticks"] <= res["ticks"] + 1
+    for r in range(3):
+        st = json.loads((tmp_path / "proc" / f"agent-{r}.json").read_text())
+        assert seen <= st["ticks_handled"] <= res["ticks"] + 1
+    assert (tmp_path / "maps.npz").exists()
 
 
 def _garbage(rng, valid: bytes) -> list[bytes]:
@@ -169,3 +195,63 @@ def test_agents_sharing_a_process_give_the_same_results(tmp_path: Path) -> None:
     for res in (solo, shared):
         res.pop("wall_time_s")
     assert solo == shared
+
+
+HOSTILE_DURATION_S = 32.0
+
+
+@pytest.fixture(scope="module")
+def clean_reference(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """The 3-robot run the hostile-key runs are compared with, without any hostile input."""
+    out = tmp_path_factory.mktemp("clean")
+    return run_mission(_cfg(out, "run.robots=3", f"run.duration_s={HOSTILE_DURATION_S}"),
+                       quiet=True)
+
+
+def _hostile(kind: str, k: Keys, tick: int) -> list[tuple[str, bytes]]:
+    """(key, payload) pairs: keys whose robot chunk is a Unicode digit, or is no number at
+    all with payloads speaking for robot 1 in the ticks to come."""
+    from rant.core.messages import SampleRequest, WheelCmd, encode
+
+    # Progress comes every 0.25 s, so the world may be well past ``tick``: cover the rest.
+    ahead = range(tick + 1, round(HOSTILE_DURATION_S / load_config().clock.period_s))
+    cmd = [encode(WheelCmd(tick=t, robot=1, left=5.0, right=-5.0, n_up=0)) for t in ahead]
+    up = [encode(SampleRequest(robot=1, tick=t, seq=900_000 + t, x=0.0, y=0.0))
+          for t in ahead]
+    if kind == "none":  # the control: the comparison itself holds
+        return []
+    if kind == "unicode":
+        return [(key, p) for key in (f"{k.root}/robot/²/cmd", f"{k.root}/radio/up/²",
+                                     f"{k.root}/host/²/cmd") for p in cmd[:3]]
+    return ([(f"{k.root}/robot/x/cmd", p) for p in cmd]
+            + [(f"{k.root}/radio/up/x", p) for p in up])
+
+
+@pytest.mark.parametrize("kind", [
+    "none",
+    pytest.param("unicode", marks=pytest.mark.xfail(strict=True, reason=(
+        "bug: Keys.robot_of raises ValueError on a Unicode-digit chunk ('²'), which the "
+        "robot/*/cmd and radio/up/* subscriptions deliver: one put kills world and "
+        "supervisor (tests/test_keys.py::test_robot_of_never_raises_on_hostile_chunks)"))),
+    pytest.param("no-robot-key", marks=pytest.mark.xfail(strict=True, reason=(
+        "bug: on robot/x/cmd or radio/up/x robot_of gives None and the sender check is "
+        "skipped, so the supervisor takes commands and sample requests claiming robot 1 "
+        "(tests/test_keys.py::test_a_key_that_names_no_robot_can_speak_for_none)"))),
+])
+def test_hostile_keys_change_nothing(tmp_path: Path, clean_reference: dict, kind: str) -> None:
+    """Payloads on keys that name no robot of the run are refused: the run completes and
+    every process's message digest is that of the same run without them."""
+    run_id = f"hkey{kind[0]}"
+    with observed_launch(tmp_path, run_id, 3, "--duration", str(HOSTILE_DURATION_S)) as (
+            obs, proc):
+        tick = obs.wait_tick(20, timeout=60)
+        for key, payload in _hostile(kind, Keys(run_id), tick):
+            obs.node.publisher(key).put(payload)
+        code = finish(proc, timeout=120)
+    assert code == 0
+    res = results(tmp_path)
+    digests = {n: p["digest"] for n, p in res["messages"]["per_process"].items()}
+    ref = clean_reference["messages"]["per_process"]
+    assert digests == {n: p["digest"] for n, p in ref.items()}
+    for key in ("metrics", "localisation", "hotspots_found", "robots_lost", "ticks"):
+        assert res[key] == clean_reference[key]
