@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from runtime_helpers import ROOT, finish, observed_launch, pid_alive, pids, results
 
@@ -65,17 +66,25 @@ def test_world_dying_ends_the_run_cleanly_with_results(tmp_path: Path) -> None:
     assert res["localisation"]["mae_m"] is not None
 
 
-def test_killed_supervisor_resumes_from_checkpoint_without_losing_samples(tmp_path: Path) -> None:
-    import numpy as np
+FAULT_KEYS = ("wall_time_s", "supervisor_restarts", "supervisor_events", "supervisor_resumed")
 
+
+def _telemetry_before(run: Path, tick: int) -> dict[str, np.ndarray]:
+    """The supervisor's telemetry rows of ticks before ``tick``."""
+    with np.load(run / "telemetry.npz") as z:
+        keep = z["tick"] < tick
+        return {k: z[k][keep] for k in ("robot", "tick", "x", "y", "theta", "mode", "neff")}
+
+
+def test_killed_supervisor_resumes_from_checkpoint_without_losing_samples(tmp_path: Path) -> None:
     from rant.analysis.mission import run_mission
     from rant.core.config import load_config
     from rant.launch.launcher import resolve
 
     common = ("run.robots=3", "run.duration_s=40.0", "run.seed=4", "faults.checkpoint_period_s=2.0")
-    # The reference: the same run without a fault.
-    ref = run_mission(resolve(load_config(overrides=[f'run.out="{tmp_path / "ref"}"', *common])),
-                      quiet=True)
+    cfg = resolve(load_config(overrides=[f'run.out="{tmp_path / "ref"}"', *common]))
+    every = round(cfg.faults.checkpoint_period_s / cfg.clock.period_s)  # ticks per snapshot
+    ref = run_mission(cfg, quiet=True)  # the reference: the same run without a fault
     run = tmp_path / "fault"
     with observed_launch(run, "svkill1", 3, "--duration", "40", "--seed", "4", "--set",
                          "faults.checkpoint_period_s=2.0") as (obs, proc):
@@ -85,23 +94,40 @@ def test_killed_supervisor_resumes_from_checkpoint_without_losing_samples(tmp_pa
     res = results(run)
     assert res["stop_reason"] in ("time_limit", "all_hotspots")
     assert len(res["supervisor_restarts"]) == 1
-    events = [e["event"] for e in res["supervisor_events"]]
-    assert events == ["lost", "rejoined"]
-    resumed = res["supervisor_resumed"]
-    assert resumed["from_tick"] > 0 and resumed["replayed_ticks"] >= 0
-    lost_at = res["supervisor_events"][0]["tick"]
+    (lost, rejoined) = res["supervisor_events"]
+    assert (lost["event"], rejoined["event"]) == ("lost", "rejoined")
+    lost_at = lost["tick"]
     assert lost_at >= 400
-    # The run is the reference run up to the kill: trajectories agree until then.
+    assert rejoined["tick"] == lost_at  # without a supervisor the world cannot move on
+    # Resumed from the last snapshot, the journal replayed tick by tick up to where the
+    # dead process was: the tick the world waited on, or the one before it when the dead
+    # process had answered that one but not journaled it.
+    resumed = res["supervisor_resumed"]
+    assert resumed["from_tick"] > 0 and resumed["from_tick"] % every == 0
+    assert 0 <= resumed["replayed_ticks"] < every
+    assert resumed["resumed_at_tick"] == resumed["from_tick"] + resumed["replayed_ticks"]
+    assert lost_at - 1 <= resumed["resumed_at_tick"] <= lost_at
+    # The run is the reference run up to the kill: trajectories agree until then, and
+    # what the supervisor had received by then survived the crash exactly.
     with np.load(run / "trajectories_true.npz") as a, \
             np.load(tmp_path / "ref" / "trajectories_true.npz") as b:
         assert np.array_equal(a["x"][:, :lost_at], b["x"][:, :lost_at])
+    before, ref_before = _telemetry_before(run, lost_at - 1), _telemetry_before(
+        tmp_path / "ref", lost_at - 1)
+    assert before["tick"].size > 0
+    for k, v in ref_before.items():
+        assert np.array_equal(before[k], v), k
     assert ref["ticks"] == res["ticks"]
-    # Radio messages sent into the outage are the only ones that can be lost; when none
-    # were, the restart is invisible: every sample, every map cell, every digest equal.
+    # Radio-up messages sent while no supervisor could hear them are the only ones that
+    # can be lost (docs/runtime.md); only the supervisor counts them.
     in_outage = res["messages"]["lost_in_transit"]
+    per = res["messages"]["per_process"]
+    assert per["supervisor"]["lost_in_transit"] == in_outage
+    assert all(p["lost_in_transit"] == 0 for n, p in per.items() if n != "supervisor")
     assert res["metrics"]["samples"] >= ref["metrics"]["samples"] - in_outage
     if in_outage == 0:
-        for key in ("metrics", "localisation", "hotspots_found", "time_to_stop_all_s"):
-            assert res[key] == ref[key]
-        assert (res["messages"]["per_process"]["supervisor"]["digest"]
-                == ref["messages"]["per_process"]["supervisor"]["digest"])
+        # Nothing lost: the restart is invisible, results.json equals the reference's in
+        # every key but those that record the fault (every digest, map and sample).
+        for key in FAULT_KEYS:
+            res.pop(key), ref.pop(key)
+        assert res == ref
