@@ -98,6 +98,7 @@ def test_a_sensor_dead_ahead_feeds_both_front_arcs() -> None:
 def test_arcs_mirror_left_and_right(bearings: list[float], th: tuple[float, float]) -> None:
     """Negating every bearing swaps left and right arcs exactly."""
     front, side = th
+    bearings = [b for b in bearings if not _near_edge(b, (0.0, front, side, math.pi))]
     index = _members(arc_index(np.array(bearings), front, side))
     mirrored = _members(arc_index(-np.array(bearings), front, side))
     for name in ARCS:

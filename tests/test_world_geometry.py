@@ -30,6 +30,21 @@ def _pymunk_distance(shape: pymunk.Shape, o: tuple[float, float], a: float) -> f
     return math.inf if hit is None else hit.alpha * RANGE
 
 
+def _grazes_box(lx: float, ly: float, a: float, hx: float, hy: float) -> bool:
+    """True if a ray from (lx, ly) at angle ``a`` (box frame) runs along an edge or through
+    a corner of the box [-hx, hx] x [-hy, hy]: there hit or miss is a matter of rounding."""
+    dx, dy = math.cos(a), math.sin(a)
+    eps = 1e-9
+    if (abs(dy) < eps and abs(abs(ly) - hy) < eps) or (abs(dx) < eps and abs(abs(lx) - hx) < eps):
+        return True
+    for cx in (-hx, hx):
+        for cy in (-hy, hy):
+            ahead = (cx - lx) * dx + (cy - ly) * dy
+            if ahead >= 0 and abs((cx - lx) * dy - (cy - ly) * dx) < eps:
+                return True
+    return False
+
+
 def _clip(t: float) -> float:
     return t if t < RANGE else math.inf
 
@@ -62,6 +77,7 @@ def test_ray_box_matches_pymunk(ox: float, oy: float, a: float, bx: float, by: f
     lx = (ox - bx) * cb + (oy - by) * sb
     ly = (oy - by) * cb - (ox - bx) * sb
     assume(abs(lx) >= hx + 1e-6 or abs(ly) >= hy + 1e-6)  # ray starting inside the box
+    assume(not _grazes_box(lx, ly, a - b, hx, hy))
     corners = [(sx * hx, sy * hy) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
     verts = [(bx + u * cb - v * sb, by + u * sb + v * cb) for u, v in corners]
     ref = _pymunk_distance(pymunk.Poly(SPACE.static_body, verts), (ox, oy), a)
