@@ -229,14 +229,8 @@ def _hostile(kind: str, k: Keys, tick: int) -> list[tuple[str, bytes]]:
 
 @pytest.mark.parametrize("kind", [
     "none",
-    pytest.param("unicode", marks=pytest.mark.xfail(strict=True, reason=(
-        "bug: Keys.robot_of raises ValueError on a Unicode-digit chunk ('²'), which the "
-        "robot/*/cmd and radio/up/* subscriptions deliver: one put kills world and "
-        "supervisor (tests/test_keys.py::test_robot_of_never_raises_on_hostile_chunks)"))),
-    pytest.param("no-robot-key", marks=pytest.mark.xfail(strict=True, reason=(
-        "bug: on robot/x/cmd or radio/up/x robot_of gives None and the sender check is "
-        "skipped, so the supervisor takes commands and sample requests claiming robot 1 "
-        "(tests/test_keys.py::test_a_key_that_names_no_robot_can_speak_for_none)"))),
+    "unicode",
+    "no-robot-key",
 ])
 def test_hostile_keys_change_nothing(tmp_path: Path, clean_reference: dict, kind: str) -> None:
     """Payloads on keys that name no robot of the run are refused: the run completes and

@@ -66,11 +66,6 @@ def test_a_journal_cut_mid_record_recovers_every_whole_record_before_it(
     assert _same(got["theta"], poses[:whole, 2, :].T)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: read() indexes the robot count before checking the file holds it, so a journal "
-    "cut inside its 8-byte header (the world killed between creating the file and its "
-    "first write) raises IndexError/ValueError, and the launcher's recover() call then "
-    "fails before results.json is written"))
 @pytest.mark.parametrize("cut", [0, 3, 7])
 def test_a_journal_cut_inside_its_header_reads_as_no_ticks(tmp_path: Path, cut: int) -> None:
     """No whole record: no ticks, and no exception."""

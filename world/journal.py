@@ -43,6 +43,9 @@ class TruthJournal:
 def read(path: Path) -> dict[str, np.ndarray]:
     """The journal as arrays ``ticks`` (T,), ``x y theta`` (N, T); a torn last record is cut."""
     raw = path.read_bytes()
+    if len(raw) < 8:  # cut inside its header (killed before its first write): no ticks
+        return {"ticks": np.zeros(0, np.int64), **{k: np.zeros((0, 0)) for k in ("x", "y",
+                                                                                 "theta")}}
     n = int(np.frombuffer(raw[:8], "<i8")[0])
     rec = 8 + 24 * n
     count = (len(raw) - 8) // rec

@@ -66,6 +66,9 @@ class WorldProcess:
             self._on_cmd(self.codec.decode(Cmd, item.payload, sender), item.payload)
         elif item.topic == "hcmd":
             host = self.keys.robot_of(item.key)
+            if host is None or host < 0:
+                self.codec.invalid += 1  # a host key naming no robot carries no commands
+                return
             for payload in self.codec.unbundle(item.payload):
                 msg = self.codec.decode(Cmd, payload)
                 if isinstance(msg, Cmd) and self.roster.host_of.get(msg.robot, -1) != host:

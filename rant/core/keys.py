@@ -112,8 +112,29 @@ class Keys:
         return role, ident
 
     def robot_of(self, key: str) -> int | None:
-        """The robot id in the last chunk of ``key``, or None if it is not an integer."""
-        last = key.rsplit("/", 1)[-1]
-        if last == "sensors" or last == "cmd":
-            last = key.rsplit("/", 2)[-2]
-        return int(last) if last.isdigit() and len(last) < 7 else None
+        """The robot id ``key`` names, as this class spells it, for the anti-forgery check.
+
+        A per-robot key of this run (``robot/<k>/...``, ``host/<h>/...``, ``radio/*/<k>``)
+        whose id chunk is not one of ours (not ASCII decimal, a leading zero, seven digits
+        or more) gives -1: it speaks for no robot, so a message claiming any robot on it is
+        refused. Other keys give the id in their last chunk, or None.
+        """
+        prefix = self.root + "/"
+        if not key.startswith(prefix):
+            return None
+        parts = key[len(prefix):].split("/")
+        per_robot = (len(parts) == 3 and (
+            (parts[0] in ("robot", "host") and parts[2] in ("sensors", "cmd"))
+            or (parts[0] == "radio" and parts[1] in ("up", "down"))))
+        chunk = parts[-1]
+        if per_robot:
+            chunk = parts[1] if parts[0] in ("robot", "host") else parts[2]
+        if _robot_chunk(chunk):
+            return int(chunk)
+        return -1 if per_robot else None
+
+
+def _robot_chunk(chunk: str) -> bool:
+    """True for a robot id as :class:`Keys` writes it: ASCII decimal, no leading zero."""
+    return (chunk.isascii() and chunk.isdigit() and len(chunk) < 7
+            and (chunk == "0" or not chunk.startswith("0")))
