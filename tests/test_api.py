@@ -46,7 +46,7 @@ def _run_folder(tmp_path: Path) -> Path:
     maps["blob_labels"] = ndimage.label(maps["blob_mask"])[0]
     np.savez(run / "maps.npz", **maps)
     proc = run / "proc"
-    proc.mkdir()
+    proc.mkdir(exist_ok=True)
     stats = {"sent": 10, "dropped": 1, "invalid": 0, "lost_in_transit": 0}
     (proc / "world.json").write_text(json.dumps(
         {**stats, "digest": "aa" * 16, "ticks": 200, "sim_time_s": 6.4,
@@ -95,6 +95,8 @@ def test_the_writer_warns_of_keys_the_schema_would_drop(tmp_path: Path,
 
 def test_old_results_migrate_and_unknown_keys_are_ignored() -> None:
     old = results_dict(2, 3)
+    for key in ("schema_version", "rant_version", "git_commit", "digests"):
+        old.pop(key, None)  # a results.json of before the schema had none of these
     old["messages"]["per_process"] = {"world": {"sent": 1, "digest": "ab"},
                                       "agent-0": {"sent": 2, "digest": "cd"}}
     old["from_the_future"] = {"x": 1}

@@ -44,7 +44,7 @@ def real(folder: Path) -> dict[str, Any]:
 
 def test_the_real_evaluator_reads_the_synthetic_folder(real: dict[str, Any]) -> None:
     """Every file the evaluator needs is there, in the shape it expects."""
-    assert "evaluation_error" not in real
+    assert real.get("evaluation_error") is None  # the schema keeps the key, null
     assert real["metrics"]["samples"] > 0 and real["localisation"]["mae_m"] is not None
     assert real["hotspots_found"] == results_dict(ROBOTS, 1)["hotspots_found"]
 
