@@ -41,8 +41,12 @@ def results_dict(robots: int, seed: int, metrics: dict[str, float] | None = None
 
 
 def write_run(folder: Path, robots: int = 3, seed: int = 1, ticks: int = 200,
-              results: dict[str, Any] | None = None) -> Path:
-    """Write every run-folder file for a small fake run into ``folder``; returns it."""
+              results: dict[str, Any] | None = None, snapshot_every: int = 50) -> Path:
+    """Write every run-folder file for a small fake run into ``folder``; returns it.
+
+    ``maps_timeline.npz`` holds the maps every ``snapshot_every`` ticks (as the supervisor
+    writes them every snapshot period), growing with the robots' true tracks.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     cfg = default_dict()
@@ -82,6 +86,31 @@ def write_run(folder: Path, robots: int = 3, seed: int = 1, ticks: int = 200,
     mask = np.where(blob, np.where(V > 0, 2, 1), np.where(V > 0, -1, 0)).astype(int)
     np.savez(folder / "maps.npz", R=R, blob_mask=blob, P=C * 0.5, V=V, B=B, C=C,
              mask=mask, blob_centers=centres)
+    snaps = np.arange(0, ticks, snapshot_every)
+    grids: dict[str, list[np.ndarray]] = {k: [] for k in ("P", "V", "B", "C", "visits",
+                                                           "covered")}
+    for k in snaps:
+        Ck = np.zeros((G, G))
+        for r in range(robots):
+            ok = np.isfinite(x[r, :k + 1])
+            i = np.clip(((x[r, :k + 1][ok] + HALF) / 0.2).astype(int), 0, G - 1)
+            j = np.clip(((y[r, :k + 1][ok] + HALF) / 0.2).astype(int), 0, G - 1)
+            np.add.at(Ck, (j, i), 1)
+        grids["C"].append(Ck)
+        grids["V"].append((Ck > 0).astype(float))
+        grids["P"].append(Ck * 0.5)
+        grids["B"].append(B * (k >= ticks // 2))
+        grids["visits"].append(Ck)
+        grids["covered"].append((Ck > 0).astype(float))
+    np.savez(folder / "maps_timeline.npz", tick=snaps, sim_time_s=snaps * 0.032,
+             **{k: np.array(v) for k, v in grids.items()})
+    (folder / "proc").mkdir(exist_ok=True)
+    (folder / "proc" / "world.json").write_text(json.dumps(
+        {"obstacles": [["rock", 3.0, -3.0, 0.3], ["tree", -3.5, 0.5, 0.15]]}), encoding="utf-8")
+    (folder / "hotspots.json").write_text(json.dumps({"validated": [
+        {"blob": 0, "tick": ticks // 2, "robot": 0, "seq": 1, "x": -2.4, "y": 2.6,
+         "center_m": centres[0].tolist(), "error_m": 0.14, "blocked": True}]}),
+        encoding="utf-8")
 
     rows = [(r, k) for k in range(0, ticks, 10) for r in range(robots) if np.isfinite(x[r, k])]
     rid = np.array([r for r, _ in rows])

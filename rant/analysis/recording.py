@@ -1,207 +1,227 @@
 """Write one rerun recording (.rrd) of a whole run, post hoc, from its run folder.
 
 Built after the run from the files the run wrote, so recording never slows the lockstep
-loop. Everything is logged on two timelines: ``tick`` (sequence) and ``sim_time``
-(duration, ``tick * clock.period_s``). Positions are in metres in the arena frame under
-``arena/``; per-robot time series under ``robots/<id>/``; final maps as images under
-``maps/``; radio counters under ``radio/``. Optional extra files are used when present:
-``map_snapshots.npz`` (``ticks`` (S,), ``P V B`` (S,G,G)) for time-resolved maps and
-``messages.npz`` (``tick sent dropped``, cumulative) for radio counters over time.
+loop; the live observer (:mod:`rant.analysis.live`) draws the same scene while a run goes
+(:mod:`rant.analysis.scene`: entity tree, colours, blueprint). Sources in the folder:
+
+- ``trajectories_true.npz``: true poses every tick -> dots, heading arrows, trajectories;
+- ``telemetry.npz``, ``particles.npz``: estimates, FSM modes by name, N_eff, particle
+  clouds; matched to the truth by tick for the localisation error;
+- ``maps_timeline.npz`` (``tick sim_time_s`` (K,), ``P V B C visits covered`` (K, G, G),
+  written by the supervisor every snapshot period): the maps over time, the blob mask and
+  the team series (coverage, recall, blocked fraction, confirmed samples); ``maps.npz``
+  adds the final maps and the hidden field (richness, blob mask, blob centres);
+- ``hotspots.json``: validated hotspots and BLOCK discs over time;
+- ``proc/world.json``: rocks and trees (else placed again from the config);
+- ``results.json``: robots lost and joined, the stop, final radio counters.
+
+Every file but ``results.json`` is optional.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
-from matplotlib import colormaps
 
+from rant.analysis import scene
 from rant.analysis.rundata import RunData, load_run, localisation_error
+from rant.core.config import Config, ConfigError, load_config
 
-APP_ID = "rant"
-
-
-def _times(ticks: np.ndarray, period_s: float) -> list[rr.TimeColumn]:
-    ticks = np.asarray(ticks, dtype=np.int64)
-    return [rr.TimeColumn("tick", sequence=ticks),
-            rr.TimeColumn("sim_time", duration=ticks.astype(float) * period_s)]
+APP_ID = scene.APP_ID
+TIMELINE = "maps_timeline.npz"
 
 
-def _set_time(rec: rr.RecordingStream, tick: int, period_s: float) -> None:
-    rec.set_time("tick", sequence=int(tick))
-    rec.set_time("sim_time", duration=float(tick) * period_s)
+def _config(run: RunData) -> Config:
+    """The run's config, strictly parsed; the defaults (with the run's team size and arena)
+    when the folder's config is missing or from another version of RANT."""
+    path = run.path / "config.toml"
+    try:
+        return load_config(path if path.exists() else None)
+    except ConfigError:
+        return load_config(overrides=[f"run.robots={max(run.robots, 1)}",
+                                      f"world.arena.half_size_m={run.half_size_m}"])
 
 
-def _rgb(grid: np.ndarray, cmap: str) -> np.ndarray:
-    g = np.asarray(grid, dtype=float)
-    span = float(np.nanmax(g) - np.nanmin(g)) if g.size else 0.0
-    norm = (g - np.nanmin(g)) / span if span > 0 else np.zeros_like(g)
-    # flip rows: image row 0 is drawn at the top, grid row 0 is y = -h (the bottom)
-    return (colormaps[cmap](norm[::-1])[..., :3] * 255).astype(np.uint8)
+def _obstacles(run: RunData, cfg: Config) -> tuple[np.ndarray, list[Any]]:
+    walls, placed = scene.layout(cfg)
+    world = run.path / "proc" / "world.json"
+    if world.exists():
+        listed = json.loads(world.read_text(encoding="utf-8")).get("obstacles")
+        if listed is not None:
+            placed = listed
+    return walls, placed
 
 
-def _cells(mask: np.ndarray, h: float) -> tuple[np.ndarray, float]:
-    """Centres (k,2) in metres of the cells where ``mask`` is set, and the cell size."""
-    g = mask.shape[0]
-    size = 2 * h / g
-    j, i = np.nonzero(mask)
-    return np.column_stack([-h + (i + 0.5) * size, -h + (j + 0.5) * size]), size
-
-
-def _log_cells(rec: rr.RecordingStream, entity: str, mask: np.ndarray, h: float,
-               colour: tuple[int, int, int, int]) -> None:
-    centres, size = _cells(mask > 0, h)
-    rec.log(entity, rr.Boxes2D(centers=centres, sizes=np.full((len(centres), 2), size),
-                               colors=[colour]))
-
-
-def _log_static(rec: rr.RecordingStream, run: RunData) -> None:
-    if run.maps is None:
-        return
-    h, R = run.half_size_m, run.maps["R"]
-    centres, size = _cells(np.ones_like(R, dtype=bool), h)
-    colours = (colormaps["viridis"](R[np.ones_like(R, dtype=bool)]) * 255).astype(np.uint8)
-    rec.log("arena/richness", rr.Boxes2D(centers=centres, sizes=[[size, size]] * len(centres),
-                                         colors=colours, draw_order=-10), static=True)
-    rec.log("maps/richness", rr.Image(_rgb(R, "viridis")), static=True)
-    if "blob_centers" in run.maps:
-        rec.log("arena/blob_centers", rr.Points2D(run.maps["blob_centers"], radii=0.08,
-                                                  colors=[[255, 255, 255]]), static=True)
-
-
-def _log_robots(rec: rr.RecordingStream, run: RunData) -> None:
-    p = run.period_s
-    if run.truth is not None:
-        ticks = run.truth["ticks"]
-        for r in range(run.truth["x"].shape[0]):
-            ok = np.isfinite(run.truth["x"][r])
-            if ok.any():
-                pos = np.column_stack([run.truth["x"][r][ok], run.truth["y"][r][ok]])
-                rec.send_columns(f"arena/robots/{r}/true", indexes=_times(ticks[ok], p),
-                                 columns=rr.Points2D.columns(positions=pos))
-    tel = run.telemetry
-    if tel is not None and tel["robot"].size:
-        for r in np.unique(tel["robot"]).astype(int):
-            rows = tel["robot"] == r
-            tk = tel["tick"][rows]
-            pos = np.column_stack([tel["x"][rows], tel["y"][rows]])
-            rec.send_columns(f"arena/robots/{r}/estimate", indexes=_times(tk, p),
-                             columns=rr.Points2D.columns(positions=pos))
-            modes = tel["mode"][rows].astype(int)
-            rec.send_columns(f"robots/{r}/mode", indexes=_times(tk, p),
-                             columns=rr.Scalars.columns(scalars=modes.astype(float)))
-            change = np.flatnonzero(np.r_[True, modes[1:] != modes[:-1]])
-            names = [run.mode_names[m] if 0 <= m < len(run.mode_names) else str(m)
-                     for m in modes[change]]
-            rec.send_columns(f"robots/{r}/mode_changes", indexes=_times(tk[change], p),
-                             columns=rr.TextLog.columns(text=names))
-            if "neff" in tel:
-                rec.send_columns(f"robots/{r}/neff", indexes=_times(tk, p),
-                                 columns=rr.Scalars.columns(scalars=tel["neff"][rows]))
-    for r, (tk, err) in localisation_error(run).items():
-        if tk.size:
-            rec.send_columns(f"robots/{r}/loc_error_m", indexes=_times(tk, p),
-                             columns=rr.Scalars.columns(scalars=err))
-
-
-def _log_particles(rec: rr.RecordingStream, run: RunData) -> None:
-    pt = run.particles
-    if pt is None:
-        return
-    for r in np.unique(pt.robot).astype(int):
-        rows = np.flatnonzero(pt.robot == r)
-        xs, ys = pt.px[rows], pt.py[rows]
-        keep = np.isfinite(xs) & np.isfinite(ys)
-        pos = np.column_stack([xs[keep], ys[keep]])
-        cols = rr.Points2D.columns(positions=pos).partition(keep.sum(axis=1))
-        rec.send_columns(f"arena/robots/{r}/particles", indexes=_times(pt.tick[rows],
-                                                                        run.period_s),
-                         columns=cols)
+def load_timeline(run_dir: Path) -> dict[str, np.ndarray] | None:
+    """``maps_timeline.npz`` as arrays, or None when the run has none."""
+    path = Path(run_dir) / TIMELINE
+    if not path.exists():
+        return None
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
 
 
 def _last_tick(run: RunData) -> int:
     if run.truth is not None and run.truth["ticks"].size:
         return int(np.max(run.truth["ticks"]))
-    return int(run.results.get("ticks", 1)) - 1
+    return max(int(run.results.get("ticks", 1)) - 1, 0)
+
+
+def _log_truth(rec: rr.RecordingStream, run: RunData) -> None:
+    if run.truth is None:
+        return
+    tr, p = run.truth, run.period_s
+    ticks = np.asarray(tr["ticks"], dtype=np.int64)
+    for r in range(tr["x"].shape[0]):
+        ok = np.isfinite(tr["x"][r]) & np.isfinite(tr["y"][r])
+        x, y, th = tr["x"][r][ok], tr["y"][r][ok], tr["theta"][r][ok]
+        base = f"arena/robots/{r}"
+        scene.send_poses(rec, f"{base}/truth", ticks[ok], x, y, th, p, arrows=f"{base}/heading")
+        pt, strips, _ = scene.trail_pieces(ticks[ok], x, y)
+        scene.send_trail(rec, r, pt, strips, p)
+
+
+def _log_telemetry(rec: rr.RecordingStream, run: RunData) -> None:
+    tel, p = run.telemetry, run.period_s
+    if tel is not None and tel["robot"].size:
+        names = run.mode_names
+        # what reached the supervisor (the radio's losses are never on the wire), over time
+        ticks, counts = np.unique(np.asarray(tel["tick"], dtype=np.int64), return_counts=True)
+        scene.send_series(rec, "radio/up/telemetry", ticks, np.cumsum(counts), p)
+        for r in np.unique(tel["robot"]).astype(int):
+            rows = np.flatnonzero(tel["robot"] == r)
+            rows = rows[np.argsort(tel["tick"][rows], kind="stable")]
+            tk = tel["tick"][rows].astype(np.int64)
+            modes = [names[m] if 0 <= m < len(names) else str(m)
+                     for m in tel["mode"][rows].astype(int)]
+            labels = [f"robot {r} estimate: {m}" for m in modes]
+            base = f"arena/robots/{r}"
+            scene.send_poses(rec, f"{base}/estimate", tk, tel["x"][rows], tel["y"][rows],
+                             tel["theta"][rows], p, labels=labels,
+                             arrows=f"{base}/estimate_heading")
+            change = scene.mode_changes(modes)
+            scene.send_modes(rec, r, tk[change], [modes[k] for k in change], p)
+            if "neff" in tel:
+                scene.send_series(rec, f"robots/{r}/neff", tk, tel["neff"][rows], p)
+    for r, (tk, err) in localisation_error(run).items():
+        scene.send_series(rec, f"robots/{r}/loc_error_m", tk, err, p)
+    pt = run.particles
+    if pt is not None:
+        for r in np.unique(pt.robot).astype(int):
+            rows = np.flatnonzero(pt.robot == r)
+            scene.send_particles(rec, r, pt.tick[rows], pt.px[rows], pt.py[rows], p)
+
+
+def _vmax(frames: list[dict[str, np.ndarray]]) -> dict[str, float]:
+    """One colour scale per map over the whole run, so colours compare across time."""
+    out: dict[str, float] = {}
+    for name in scene.TIME_MAPS:
+        vals = [float(np.nanmax(f[name])) for f in frames if name in f and f[name].size]
+        out[name] = max(vals) if vals and max(vals) > 0 else 1.0
+    return out
 
 
 def _log_maps(rec: rr.RecordingStream, run: RunData) -> None:
     h, p = run.half_size_m, run.period_s
-    snaps = run.path / "map_snapshots.npz"
-    if snaps.exists():
-        with np.load(snaps) as s:
-            for k, tick in enumerate(s["ticks"]):
-                _set_time(rec, int(tick), p)
-                rec.log("maps/pheromone", rr.Image(_rgb(s["P"][k], "magma")))
-                _log_cells(rec, "arena/visited", s["V"][k], h, (255, 255, 255, 60))
-                _log_cells(rec, "arena/blocked", s["B"][k], h, (255, 0, 0, 90))
-    if run.maps is None:
-        return
-    _set_time(rec, _last_tick(run), p)
-    rec.log("maps/pheromone", rr.Image(_rgb(run.maps["P"], "magma")))
-    rec.log("maps/visits", rr.Image(_rgb(run.maps["C"], "inferno")))
-    rec.log("maps/blob_mask", rr.Image(_rgb(run.maps["mask"], "coolwarm")))
-    _log_cells(rec, "arena/visited", run.maps["V"], h, (255, 255, 255, 60))
-    _log_cells(rec, "arena/blocked", run.maps["B"], h, (255, 0, 0, 90))
-    for b in run.results.get("blocks", []):  # optional: [{tick, x, y, r}] from the supervisor
-        _set_time(rec, int(b["tick"]), p)
-        rec.log("arena/blocked_discs", rr.Ellipses2D(centers=[[b["x"], b["y"]]],
-                                                     half_sizes=[[b["r"], b["r"]]]))
+    blob = None if run.maps is None else np.asarray(run.maps["blob_mask"], dtype=bool)
+    frames: list[tuple[int, dict[str, np.ndarray]]] = []
+    tl = load_timeline(run.path)
+    if tl is not None:
+        for k, tick in enumerate(np.asarray(tl["tick"], dtype=np.int64)):
+            frames.append((int(tick), {n: tl[n][k] for n in scene.TIME_MAPS if n in tl}))
+    last = _last_tick(run)
+    if run.maps is not None and (not frames or frames[-1][0] < last):
+        frames.append((last, {n: run.maps[n] for n in scene.TIME_MAPS if n in run.maps}))
+    vmax = _vmax([f for _, f in frames])
+    for tick, maps in frames:
+        scene.log_maps(rec, tick, p, maps, h, vmax, blob)
 
 
-def _log_radio_and_events(rec: rr.RecordingStream, run: RunData) -> None:
+def _log_hotspots(rec: rr.RecordingStream, run: RunData, cfg: Config) -> None:
     p = run.period_s
-    msg_file = run.path / "messages.npz"
-    if msg_file.exists():
-        with np.load(msg_file) as m:
-            for key in ("sent", "dropped"):
-                rec.send_columns(f"radio/{key}", indexes=_times(m["tick"], p),
-                                 columns=rr.Scalars.columns(scalars=m[key].astype(float)))
-    else:
-        msgs = run.results.get("messages", {})
-        _set_time(rec, _last_tick(run), p)
-        for key in ("sent", "dropped", "invalid"):
-            if key in msgs:
-                rec.log(f"radio/{key}", rr.Scalars(float(msgs[key])))
-    for lost in run.results.get("robots_lost", []):
-        _set_time(rec, int(lost["tick"]), p)
+    path = run.path / "hotspots.json"
+    hot = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    found = sorted(hot.get("validated", []), key=lambda v: int(v["tick"]))
+    scene.set_time(rec, 0, p)
+    rec.log("team/hotspots_found", rr.Scalars(0.0))
+    points: list[list[float]] = []
+    discs: list[list[float]] = []
+    for k, v in enumerate(found):
+        scene.set_time(rec, int(v["tick"]), p)
+        points.append([float(v["x"]), float(v["y"])])
+        scene.log_validated(rec, points)
+        if v.get("blocked"):
+            cx, cy = v["center_m"]
+            discs.append([float(cx), float(cy), cfg.supervisor.block_radius_m])
+            scene.log_blocks(rec, discs)
+        rec.log("team/hotspots_found", rr.Scalars(float(k + 1)))
+        rec.log("events", rr.TextLog(
+            f"hotspot {k + 1} validated: robot {v['robot']} at ({v['x']:.2f}, {v['y']:.2f}) m",
+            level="INFO"))
+
+
+def _log_events(rec: rr.RecordingStream, run: RunData) -> None:
+    p, res = run.period_s, run.results
+    for lost in res.get("robots_lost", []):
+        scene.set_time(rec, int(lost["tick"]), p)
         rec.log("events", rr.TextLog(f"robot {lost['robot']} lost", level="WARN"))
-    _set_time(rec, _last_tick(run), p)
-    rec.log("events", rr.TextLog(f"stop: {run.results.get('stop_reason', '?')}, "
-                                 f"{run.results.get('hotspots_found', '?')} hotspots"))
+    for back in res.get("robots_joined", []):
+        scene.set_time(rec, int(back["tick"]), p)
+        rec.log("events", rr.TextLog(f"robot {back['robot']} joined", level="INFO"))
+    scene.set_time(rec, _last_tick(run), p)
+    msgs = res.get("messages", {})
+    counters = ", ".join(f"{k} {msgs[k]}" for k in ("sent", "dropped", "invalid",
+                                                    "lost_in_transit") if k in msgs)
+    rec.log("events", rr.TextLog(
+        f"stop: {res.get('stop_reason', '?')}, {res.get('hotspots_found', '?')} hotspots; "
+        f"radio: {counters or 'no counters'}", level="INFO"))
 
 
 def write_recording(run_dir: str | Path, path: str | Path | None = None,
                     recording_id: str | None = None) -> Path:
     """Write ``run_dir``'s whole run as one .rrd at ``path`` (default run_dir/run.rrd)."""
     run = load_run(run_dir)
+    cfg = _config(run)
     out = Path(path) if path is not None else run.path / "run.rrd"
     out.parent.mkdir(parents=True, exist_ok=True)
     rid = recording_id or str(run.results.get("run_id") or run.path.name)
+    robots = max(run.robots, cfg.run.robots)
     rec = rr.RecordingStream(APP_ID, recording_id=rid)
-    rec.save(out)
+    rec.save(out, default_blueprint=scene.blueprint(robots, run.half_size_m))
     try:
         rec.send_recording_name(f"RANT {run.path.name}")
-        _log_static(rec, run)
-        _log_robots(rec, run)
-        _log_particles(rec, run)
+        walls, obstacles = _obstacles(run, cfg)
+        scene.log_scene(rec, robots, walls, obstacles, run.mode_names)
+        if run.maps is not None:
+            scene.log_field(rec, run.half_size_m, run.maps["R"], run.maps.get("blob_centers"))
+        _log_truth(rec, run)
+        _log_telemetry(rec, run)
         _log_maps(rec, run)
-        _log_radio_and_events(rec, run)
+        _log_hotspots(rec, run, cfg)
+        _log_events(rec, run)
         rec.flush()
     finally:
         rec.disconnect()
     return out
 
 
+def has_display() -> bool:
+    """True where a native viewer window can open (X11, Wayland, macOS, Windows)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+                or sys.platform in ("darwin", "win32"))
+
+
 def open_viewer(path: str | Path) -> bool:
     """Open the rerun viewer on ``path`` if a display is available; False (and why) if not."""
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-            or sys.platform in ("darwin", "win32")):
+    if not has_display():
         print(f"no display: open the recording elsewhere with `rerun {path}`", file=sys.stderr)
         return False
     exe = shutil.which("rerun")

@@ -54,8 +54,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-agents", action="store_true",
                    help="start only world and supervisor; agents join with python -m agent")
     p.add_argument("--plots", action="store_true", help="write PNG figures into the run folder")
-    p.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the run")
-    p.add_argument("--viewer", action="store_true", help="open the rerun viewer afterwards")
+    p.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the run (after it)")
+    live = p.add_mutually_exclusive_group()
+    live.add_argument("--viewer", action="store_true",
+                      help="stream the run live to the native rerun viewer (no display: "
+                           "writes RUN/run.rrd instead)")
+    live.add_argument("--serve", action="store_true",
+                      help="stream the run live to a web viewer (for a headless machine)")
+    p.add_argument("--serve-host", default="127.0.0.1", metavar="ADDR",
+                   help="address the web viewer binds (default 127.0.0.1; 0.0.0.0 for every "
+                        "interface)")
+    p.add_argument("--serve-port", type=int, default=9090, metavar="PORT",
+                   help="web viewer's page port (default 9090); its data port is PORT+1")
     p.add_argument("--quiet", action="store_true", help="no progress line, no summary")
     return p
 
@@ -77,6 +87,28 @@ def overrides_from(args: argparse.Namespace) -> list[str]:
         out.append("run.agents_per_process=1")  # credentials and ACL are per robot
     return [*out, *args.set]
 
+
+
+def _live_viewer(args: argparse.Namespace, out: Path) -> tuple[list[str] | None, str | None]:
+    """The live observer's sink flags (None: no observer) and the post-hoc .rrd to write.
+
+    ``--viewer`` without a display says so and falls back to writing ``RUN/run.rrd``.
+    """
+    from rant.analysis.live import web_url
+    from rant.analysis.recording import has_display
+
+    if args.serve:
+        grpc = args.serve_port + 1
+        print(f"launch.py: web viewer at {web_url(args.serve_host, args.serve_port, grpc)}",
+              file=sys.stderr)
+        return ["--serve", "--serve-host", args.serve_host, "--web-port",
+                str(args.serve_port), "--grpc-port", str(grpc)], args.rrd
+    if args.viewer and not has_display():
+        rrd = args.rrd or str(out / "run.rrd")
+        print(f"launch.py: no display for the rerun viewer: writing {rrd} instead (open it "
+              f"with `rerun {rrd}` where there is a screen, or use --serve)", file=sys.stderr)
+        return None, rrd
+    return (["--spawn"] if args.viewer else None), args.rrd
 
 
 def _interrupt_on_sigterm() -> None:
@@ -105,16 +137,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError as exc:
             parser.error(str(exc))
     cfg = resolve(load_or_exit(args.config, overrides_from(args), parser.prog), args.radio_loss)
+    out = Path(cfg.run.out)
+    viewer, rrd = _live_viewer(args, out)
     _interrupt_on_sigterm()
     try:
         results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
-                              world_listen=args.listen, connect=args.connect)
+                              world_listen=args.listen, connect=args.connect, viewer=viewer)
     except LaunchError as exc:
         print(f"launch.py: error: {exc}", file=sys.stderr)
         return 1
-    out = Path(cfg.run.out)
-    if args.plots or args.rrd or args.viewer:
+    if args.plots or rrd:
         from rant.analysis.outputs import write_extras
 
-        write_extras(out, plots=args.plots, rrd=args.rrd, viewer=args.viewer)
+        write_extras(out, plots=args.plots, rrd=rrd, viewer=False)
     return 130 if results.get("stop_reason") == "interrupted" else 0

@@ -10,6 +10,7 @@ One function per key so no process spells a key by hand. The tree:
   ``clock/done/supervisor``, ``clock/stop`` — lockstep clock (an agent's ``cmd`` is its done)
 - ``truth/all`` — true poses of the team each tick (evaluator and recorder only)
 - ``env`` — weather state; ``progress`` — run progress for the launcher
+- ``supervisor/maps`` — the shared maps every snapshot period (observers only)
 - ``alive/<role>/<k>`` — liveliness tokens
 """
 
@@ -79,6 +80,10 @@ class Keys:
     def progress(self) -> str:
         """World -> launcher: progress reports."""
         return f"{self.root}/progress"
+
+    def maps(self) -> str:
+        """Supervisor -> observers: MAPS snapshots of the shared maps (live viewer)."""
+        return f"{self.root}/supervisor/maps"
 
     def alive(self, role: str, ident: int | str = 0) -> str:
         """Liveliness token of a process."""

@@ -9,9 +9,11 @@ Nothing that fails validation leaves :meth:`Codec.decode`: it returns ``None``.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from collections.abc import Mapping
+from typing import Annotated, ClassVar, Literal
 
 import msgspec
+import numpy as np
 from msgspec import Meta
 
 from rant.core import bundle
@@ -223,6 +225,66 @@ class EnvState(_Msg, tag="ENV"):
     radio_loss: Unit
 
 
+# ------------------------------------------------------------- observers (never lockstep)
+
+MAP_CELLS_MAX = 1000  # cells per side: a sanity bound, the paper's grid is 50
+MapBytes = Annotated[bytes, Meta(max_length=4 * MAP_CELLS_MAX * MAP_CELLS_MAX)]
+
+
+class MapsSnapshot(_Msg, tag="MAPS"):
+    """Supervisor -> observers (live viewer), every snapshot period: the shared maps at ``tick``.
+
+    Each map is a ``cells x cells`` grid as float32 little-endian bytes, row j = y, column
+    i = x (the layout of ``maps.npz``): ``P`` pheromone, ``V`` visited (0/1), ``B`` blocked
+    (0/1), ``C`` confirmed samples per cell, ``visits`` and ``covered`` (0/1) as in
+    ``maps_timeline.npz``. :meth:`of` builds one from arrays, :meth:`arrays` gives them back.
+    Decoding checks every length and that values are finite, non-negative and 0/1 for masks.
+    Only observers subscribe: it never takes part in the lockstep clock.
+    """
+
+    MAPS: ClassVar[tuple[str, ...]] = ("P", "V", "B", "C", "visits", "covered")
+    MASKS: ClassVar[tuple[str, ...]] = ("V", "B", "covered")
+
+    tick: Tick
+    sim_time_s: Annotated[float, Meta(ge=0.0, le=1e9)]
+    cells: Annotated[int, Meta(ge=1, le=MAP_CELLS_MAX)]
+    P: MapBytes
+    V: MapBytes
+    B: MapBytes
+    C: MapBytes
+    visits: MapBytes
+    covered: MapBytes
+
+    @classmethod
+    def of(cls, tick: int, sim_time_s: float, maps: Mapping[str, np.ndarray]) -> MapsSnapshot:
+        """A snapshot from square arrays named as :attr:`MAPS` (any numeric or bool dtype)."""
+        grids = {k: np.asarray(maps[k]) for k in cls.MAPS}
+        cells = grids["P"].shape[0]
+        for name, g in grids.items():
+            if g.shape != (cells, cells):
+                raise ValueError(f"map {name} has shape {g.shape}, expected ({cells}, {cells})")
+        data = {k: np.ascontiguousarray(g, dtype="<f4").tobytes() for k, g in grids.items()}
+        return cls(tick=tick, sim_time_s=sim_time_s, cells=cells, **data)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every map as a (cells, cells) float32 array (read-only views of the payload)."""
+        shape = (self.cells, self.cells)
+        return {k: np.frombuffer(getattr(self, k), dtype="<f4").reshape(shape)
+                for k in self.MAPS}
+
+    def valid(self) -> bool:
+        """Lengths match ``cells``; values finite and non-negative; masks only 0 or 1."""
+        size = 4 * self.cells * self.cells
+        if any(len(getattr(self, k)) != size for k in self.MAPS):
+            return False
+        for name, g in self.arrays().items():
+            if not (np.isfinite(g).all() and (g >= 0).all()):
+                return False
+            if name in self.MASKS and not ((g == 0) | (g == 1)).all():
+                return False
+        return True
+
+
 RadioUp = SampleRequest | Bullseye | Telemetry
 RadioDown = SampleResponse | Block | StopAll
 ClockMsg = Hello | Ready | TickStart | SupervisorDone | Stop | Progress
@@ -292,5 +354,7 @@ class Codec:
                 msg.id >= self.robots or msg.host > msg.id):
             return False
         if isinstance(msg, SupervisorDone) and len(msg.n_down) != self.robots:
+            return False
+        if isinstance(msg, MapsSnapshot) and not msg.valid():
             return False
         return not (isinstance(msg, TickStart) and any(r >= self.robots for r in msg.live))

@@ -192,7 +192,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 # a failed start. Death by a signal is a fault the run itself survives.
                 for c in mission.children:
                     code = c.proc.poll()
-                    if code is not None and code > 0:
+                    if code is not None and code > 0 and c.name != "observer":
                         raise LaunchError(
                             f"{c.name} failed to start (exit code {code}); see {c.log}")
             if supervisor.proc.poll() not in (None, 0):
@@ -216,13 +216,16 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
 
 def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = False,
            no_agents: bool = False, world_listen: str | None = None,
-           connect: Sequence[str] = (), stream: TextIO | None = None) -> dict[str, Any]:
+           connect: Sequence[str] = (), stream: TextIO | None = None,
+           viewer: Sequence[str] | None = None) -> dict[str, Any]:
     """Run one mission as separate OS processes; returns the results dict (also on disk).
 
     ``cfg`` must be resolved (:func:`resolve`). ``evaluate`` turns the run folder into the
     ``metrics`` and ``localisation`` blocks (the analysis layer's evaluator; None leaves
-    them empty). Raises :class:`LaunchError` if a child fails to start;
-    ``KeyboardInterrupt`` is handled: children stopped, results written.
+    them empty). ``viewer``: the sink flags of a live observer (``rant.analysis.live``,
+    e.g. ``["--spawn"]``), started first as one more child; it only listens, so nothing
+    waits for it, and its death never ends the run. Raises :class:`LaunchError` if a child
+    fails to start; ``KeyboardInterrupt`` is handled: children stopped, results written.
     """
     stream = stream or sys.stderr
     out = Path(cfg.run.out)
@@ -230,8 +233,10 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     (out / "config.toml").write_text(cfg.to_toml())
     topo = (Topology.from_listen(world_listen) if world_listen
             else Topology(free_tcp_endpoint(), free_tcp_endpoint()))
-    write_json_atomic(out / "endpoints.json", {"world": topo.world,
-                                               "supervisor": topo.supervisor})
+    # Agents dial the observer too: peers do not route, and their radio goes to the supervisor.
+    observer = free_tcp_endpoint() if viewer is not None else None
+    write_json_atomic(out / "endpoints.json", {"world": topo.world, "supervisor": topo.supervisor,
+                                               **({"observer": observer} if observer else {})})
     mission = Mission(cfg, out)
     extra_connect = [a for c in connect for a in ("--connect", c)]
     t0 = time.monotonic()
@@ -239,12 +244,19 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     error: str | None = None
     progress = Progress(stream, quiet)
     try:
+        if observer is not None:
+            mission.spawn("observer", "rant.analysis.live",
+                          ["--listen", observer, "--connect", topo.world_local, "--connect",
+                           topo.supervisor_local, *extra_connect, *(viewer or [])])
+            extra_connect_agents = ["--connect", observer]
+        else:
+            extra_connect_agents = []
         mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
         mission.supervisor_flags = ["--listen", topo.supervisor, "--connect", topo.world_local,
                                     *extra_connect]
         mission.spawn("supervisor", "supervisor", mission.supervisor_flags)
         agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
-                       *extra_connect]
+                       *extra_connect, *extra_connect_agents]
         if no_agents:
             remote = ["--connect", topo.world, "--connect", topo.supervisor]
             stream.write("world and supervisor are up; start each agent K (on any host, with"
