@@ -1,14 +1,22 @@
-"""A post-hoc recording read back with rerun's own loader: entities and timelines present."""
+"""The post-hoc recording read back with rerun's own reader: archetypes, entities, timelines,
+values kept as they were, and a file that ``rerun rrd verify`` accepts."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import numpy as np
 import pytest
-from rerun.chunk import RrdReader
+from rrd_read import read, verify
 from synthetic_run import write_run
 
-from rant.analysis import recording
+from rant.analysis import recording, scene
+from rant.analysis.rundata import MODE_NAMES
+from rant.core.config import load_config
+
+TICKS = 200
+SNAP = 50  # synthetic snapshot period (ticks): snapshots at 0, 50, 100, 150, final at 199
 
 
 @pytest.fixture(autouse=True)
@@ -17,65 +25,150 @@ def _no_analytics(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("RERUN_ANALYTICS", "0")
 
 
-def _read(path: Path) -> dict[str, dict]:
-    """Entity path -> {'static': bool, 'ticks': [...], 'sim_time_s': [...], 'rows': n}."""
-    reader = RrdReader(path)
-    (entry,) = reader.recordings()
-    assert entry.application_id == "rant"
-    out: dict[str, dict] = {}
-    for chunk in reader.stream().to_chunks():
-        batch = chunk.to_record_batch()
-        info = out.setdefault(chunk.entity_path, {"static": chunk.is_static, "ticks": [],
-                                                  "sim_time_s": [], "rows": 0})
-        info["rows"] += chunk.num_rows
-        if "tick" in batch.schema.names:
-            info["ticks"] += batch.column("tick").to_pylist()
-            info["sim_time_s"] += [d.total_seconds()
-                                   for d in batch.column("sim_time").to_pylist()]
-    return out
-
-
-def test_recording_has_every_entity_and_covers_the_run(tmp_path: Path) -> None:
-    run_dir = write_run(tmp_path / "run", robots=3, ticks=200)
+@pytest.fixture
+def recorded(tmp_path: Path):
+    run_dir = write_run(tmp_path / "run", robots=3, ticks=TICKS, snapshot_every=SNAP)
     path = recording.write_recording(run_dir, tmp_path / "out" / "run.rrd", recording_id="t1")
-    assert path.exists() and path.stat().st_size > 10_000
-    ents = _read(path)
+    ents, views = read(path)
+    return run_dir, path, ents, views
+
+
+def _rgba(packed: int) -> tuple[int, int, int, int]:
+    return tuple(int(packed).to_bytes(4, "big"))  # type: ignore[return-value]
+
+
+def test_rrd_holds_the_archetypes_a_rerun_user_expects_and_verifies(recorded, tmp_path):
+    _, path, ents, views = recorded
     for r in range(3):
-        for name in ("true", "estimate", "particles"):
-            assert f"/arena/robots/{r}/{name}" in ents
-        for name in ("mode", "mode_changes", "loc_error_m", "neff"):
-            assert f"/robots/{r}/{name}" in ents
-    for name in ("/arena/richness", "/maps/richness"):
-        assert ents[name]["static"]
-    for name in ("/maps/pheromone", "/maps/visits", "/arena/visited", "/arena/blocked",
-                 "/radio/dropped", "/events"):
-        assert ents[name]["ticks"], name
+        base = f"/arena/robots/{r}"
+        assert "Points2D" in ents[f"{base}/truth"].archetypes
+        assert "Arrows2D" in ents[f"{base}/heading"].archetypes
+        assert "LineStrips2D" in ents[f"{base}/trail"].archetypes
+        assert "Points2D" in ents[f"{base}/estimate"].archetypes
+        assert "Arrows2D" in ents[f"{base}/estimate_heading"].archetypes
+        assert "Points2D" in ents[f"{base}/particles"].archetypes
+        for name in ("loc_error_m", "neff"):
+            assert "Scalars" in ents[f"/robots/{r}/{name}"].archetypes
+        assert "TextLog" in ents[f"/robots/{r}/mode"].archetypes
+    for name in ("world_coverage", "blob_recall", "blocked_fraction", "samples_confirmed",
+                 "hotspots_found"):
+        assert "Scalars" in ents[f"/team/{name}"].archetypes, name
+    assert "Scalars" in ents["/radio/up/telemetry"].archetypes
+    # maps: images over time (>= 3 ticks) with their raw values beside them
+    for name in ("P", "C", "visits", "V", "covered", "B"):
+        assert "Image" in ents[f"/arena/maps/{name}/image"].archetypes
+        assert len(set(ents[f"/arena/maps/{name}/image"].ticks)) >= 3, name
+        assert "Tensor" in ents[f"/arena/maps/{name}/raw"].archetypes
+        assert "Transform3D" in ents[f"/arena/maps/{name}"].archetypes
+    assert "SegmentationImage" in ents["/arena/maps/mask/image"].archetypes
+    assert "AnnotationContext" in ents["/arena/maps/mask"].archetypes
+    assert ents["/arena/maps/richness/image"].static
+    # scenery: walls, rocks and trees, the y flip of the arena frame
+    assert "Boxes2D" in ents["/arena/walls"].archetypes
+    assert ents["/arena/obstacles/rocks"].static and ents["/arena/obstacles/trees"].static
+    assert "Transform3D" in ents["/arena"].archetypes
+    # a default blueprint: arena, maps, per-robot series, logs
+    for view in ("arena", "pheromone P", "blob mask (paper Fig. 2)", "localisation error (m)",
+                 "coverage and recall", "FSM modes and events"):
+        assert view in views
+    done = verify(path, tmp_path / "xdg")
+    assert done.returncode == 0, done.stdout + done.stderr
 
-    true0 = ents["/arena/robots/0/true"]
-    assert true0["rows"] == 200
-    assert min(true0["ticks"]) == 0 and max(true0["ticks"]) == 199
-    assert max(true0["sim_time_s"]) == pytest.approx(199 * 0.032)
-    # the robot that died half way has no true pose after its death
-    assert max(ents["/arena/robots/2/true"]["ticks"]) == 99
-    all_ticks = [t for e in ents.values() for t in e["ticks"]]
-    assert min(all_ticks) == 0 and max(all_ticks) == 199
+
+def test_timelines_cover_the_run_and_a_dead_robot_stops(recorded):
+    _, _, ents, _ = recorded
+    true0 = ents["/arena/robots/0/truth"]
+    assert sorted(true0.ticks) == list(range(TICKS))
+    assert max(true0.sim_time_s) == pytest.approx((TICKS - 1) * 0.032)
+    for t, s in zip(true0.ticks, true0.sim_time_s, strict=True):
+        assert s == pytest.approx(t * 0.032)
+    assert max(ents["/arena/robots/2/truth"].ticks) == TICKS // 2 - 1  # died half way
+    assert sorted(set(ents["/arena/maps/P/image"].ticks)) == [0, 50, 100, 150, TICKS - 1]
 
 
-def test_recording_default_path_and_optional_files(tmp_path: Path) -> None:
-    import numpy as np
+def test_values_are_kept_as_the_run_wrote_them(recorded):
+    run_dir, _, ents, _ = recorded
+    tl = np.load(run_dir / "maps_timeline.npz")
+    raw = ents["/arena/maps/C/raw"].at("Tensor:data", 100)[0]
+    assert raw["shape"] == [50, 50] and raw["names"] == ["y", "x"]
+    np.testing.assert_array_equal(np.asarray(raw["buffer"]).reshape(50, 50), tl["C"][2])
+    tr = np.load(run_dir / "trajectories_true.npz")
+    # the trail pieces put together are the true track, point for point, no gap
+    strips = [np.asarray(s[0]) for _, s in sorted(zip(ents["/arena/robots/0/trail"].ticks,
+                                                      ents["/arena/robots/0/trail"].columns[
+                                                          "LineStrips2D:strips"], strict=True))]
+    track = np.concatenate([strips[0], *(s[1:] for s in strips[1:])])
+    np.testing.assert_allclose(track, np.column_stack([tr["x"][0], tr["y"][0]]), rtol=1e-6)
+    # heading arrows point along theta (from +y towards +x)
+    arrow = np.asarray(ents["/arena/robots/0/heading"].at("Arrows2D:vectors", 120)[0])
+    th = tr["theta"][0, 120]
+    np.testing.assert_allclose(arrow, scene.HEADING_M * np.array([np.sin(th), np.cos(th)]),
+                               rtol=1e-5)
+    # coverage over time is the visited fraction of each snapshot
+    cov = ents["/team/world_coverage"]
+    assert cov.at("Scalars:scalars", 150)[0] == pytest.approx(float((tl["V"][3] > 0).mean()))
+    # FSM modes by name, one line per change (the synthetic mode changes every 50 ticks)
+    mode = ents["/robots/0/mode"]
+    assert sorted(mode.ticks) == [0, 50, 100, 150]
+    assert {t[0].split(": ")[1] for t in mode.columns["TextLog:text"]} <= set(MODE_NAMES)
+    assert mode.at("TextLog:text", 50) == ["robot 0: BLOB"]
 
+
+def test_one_colour_per_robot_for_truth_estimate_and_particles(recorded):
+    _, _, ents, _ = recorded
+    colours = []
+    for r in range(3):
+        base = f"/arena/robots/{r}"
+        rgb = {_rgba(ents[f"{base}/{part}"].columns[f"{arch}:colors"][0][0])[:3]
+               for part, arch in (("truth", "Points2D"), ("estimate", "Points2D"),
+                                  ("particles", "Points2D"), ("heading", "Arrows2D"),
+                                  ("trail", "LineStrips2D"))}
+        assert rgb == {scene.robot_rgb(r)}
+        colours.append(rgb.pop())
+        assert ents[f"{base}/truth"].columns["Points2D:labels"][0] == [f"robot {r}"]
+    assert len(set(colours)) == 3
+
+
+def test_obstacles_from_the_world_and_hotspots_over_time(recorded):
+    _, _, ents, _ = recorded
+    rocks = ents["/arena/obstacles/rocks"]
+    assert rocks.columns["Points2D:positions"][0] == [[3.0, -3.0]]
+    assert rocks.columns["Points2D:radii"][0] == [pytest.approx(0.3)]
+    found = ents["/team/hotspots_found"]
+    assert found.at("Scalars:scalars", TICKS // 2) == [1.0]
+    assert ents["/arena/blocks"].ticks == [TICKS // 2]
+    assert "Ellipses2D" in ents["/arena/blocks"].archetypes
+
+
+def test_without_optional_files_the_layout_comes_from_the_config(tmp_path: Path) -> None:
     run_dir = write_run(tmp_path / "run", robots=1, ticks=50)
-    (run_dir / "particles.npz").unlink()
-    np.savez(run_dir / "messages.npz", tick=np.arange(0, 50, 10),
-             sent=np.arange(5) * 3, dropped=np.arange(5))
+    for name in ("particles.npz", "maps_timeline.npz", "hotspots.json", "proc/world.json"):
+        (run_dir / name).unlink()
     path = recording.write_recording(run_dir)
     assert path == run_dir / "run.rrd"
-    ents = _read(path)
-    assert "/arena/robots/0/particles" not in ents
-    assert ents["/radio/dropped"]["ticks"] == [0, 10, 20, 30, 40]
+    ents, _ = read(path)
+    assert ents["/arena/robots/0/particles"].ticks == []  # its style only, no clouds
+    assert sorted(set(ents["/arena/maps/P/image"].ticks)) == [49]  # the final maps only
+    cfg = load_config(run_dir / "config.toml")
+    _, placed = scene.layout(cfg)
+    rocks = [o[1:3] for o in placed if o[0] == "rock"]
+    np.testing.assert_allclose(ents["/arena/obstacles/rocks"].columns["Points2D:positions"][0],
+                               rocks, rtol=1e-6)
+    assert json.loads((run_dir / "results.json").read_text())["robots"] == 1
+
+
+def test_trail_pieces_carry_an_unfinished_piece_and_break_at_gaps() -> None:
+    t = np.r_[np.arange(0, 40), np.arange(50, 55)]
+    x = t.astype(float)
+    ticks, strips, keep = scene.trail_pieces(t, x, x, every=16)
+    assert ticks.tolist() == [16, 32, 39, 54]
+    assert [(s[0, 0], s[-1, 0]) for s in strips] == [(0, 16), (16, 32), (32, 39), (50, 54)]
+    ticks, strips, keep = scene.trail_pieces(t[:40], x[:40], x[:40], every=16, final=False)
+    assert ticks.tolist() == [16, 32] and keep == 32  # 32..39 waits for more ticks
 
 
 def test_open_viewer_without_display(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(recording.sys, "platform", "linux")
     assert recording.open_viewer(tmp_path / "x.rrd") is False

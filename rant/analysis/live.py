@@ -433,8 +433,7 @@ def observe(cfg: Config, feed: Feed, live: LiveScene, halt: threading.Event) -> 
     ended: str | None = None
     flush = Deadline(FLUSH_PERIOD_S)
     while ended is None:
-        if halt.is_set():
-            ended = "observer stopped by a signal"
+        stopping = halt.is_set()  # read before the poll: what came before it is drawn
         for msg in feed.poll():
             live.take(msg)
             if isinstance(msg, Stop) and ended is None:
@@ -442,8 +441,11 @@ def observe(cfg: Config, feed: Feed, live: LiveScene, halt: threading.Event) -> 
         for role, ident, alive in feed.tokens():
             if role == "world" and not alive and ended is None:
                 ended = "the world is gone"
-            elif role == "agent" and ident.isdigit() and int(ident) < cfg.run.robots:
+            elif (role == "agent" and ident.isdigit() and int(ident) < cfg.run.robots
+                  and ended is None):  # after STOP every agent leaves: not a loss
                 live.alive(int(ident), alive)
+        if stopping and ended is None:
+            ended = "observer stopped by a signal"
         if flush.expired():
             live.flush()
             flush = Deadline(FLUSH_PERIOD_S)
