@@ -41,11 +41,12 @@ def results_dict(robots: int, seed: int, metrics: dict[str, float] | None = None
 
 
 def write_run(folder: Path, robots: int = 3, seed: int = 1, ticks: int = 200,
-              results: dict[str, Any] | None = None, snapshot_every: int = 50) -> Path:
+              results: dict[str, Any] | None = None, timeline_period: int = 0) -> Path:
     """Write every run-folder file for a small fake run into ``folder``; returns it.
 
-    ``maps_timeline.npz`` holds the maps every ``snapshot_every`` ticks (as the supervisor
-    writes them every snapshot period), growing with the robots' true tracks.
+    ``timeline_period`` > 0 also writes ``maps_timeline.npz`` (a snapshot every that many
+    ticks and at the last tick, built from the same samples as maps.npz) and
+    ``hotspots.json`` with two validated hotspots.
     """
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
@@ -75,42 +76,24 @@ def write_run(folder: Path, robots: int = 3, seed: int = 1, ticks: int = 200,
     np.savez(folder / "trajectories_true.npz", ticks=t, x=x, y=y, theta=theta)
 
     C = np.zeros((G, G))
+    events = []  # (tick, j, i) of every sample, for the timeline
     for r in range(robots):
         ok = np.isfinite(x[r])
         i = np.clip(((x[r][ok] + HALF) / 0.2).astype(int), 0, G - 1)
         j = np.clip(((y[r][ok] + HALF) / 0.2).astype(int), 0, G - 1)
         np.add.at(C, (j, i), 1)
-    C[blob & (rng.random((G, G)) < 0.3)] += 2
+        events += list(zip(t[ok], j, i, strict=True))
+    extra = blob & (rng.random((G, G)) < 0.3)
+    C[extra] += 2
     V = (C > 0).astype(float)
     B = ((X - centres[0, 0]) ** 2 + (Y - centres[0, 1]) ** 2 < 0.8**2).astype(float)
     mask = np.where(blob, np.where(V > 0, 2, 1), np.where(V > 0, -1, 0)).astype(int)
-    np.savez(folder / "maps.npz", R=R, blob_mask=blob, P=C * 0.5, V=V, B=B, C=C,
-             mask=mask, blob_centers=centres)
-    snaps = np.arange(0, ticks, snapshot_every)
-    grids: dict[str, list[np.ndarray]] = {k: [] for k in ("P", "V", "B", "C", "visits",
-                                                           "covered")}
-    for k in snaps:
-        Ck = np.zeros((G, G))
-        for r in range(robots):
-            ok = np.isfinite(x[r, :k + 1])
-            i = np.clip(((x[r, :k + 1][ok] + HALF) / 0.2).astype(int), 0, G - 1)
-            j = np.clip(((y[r, :k + 1][ok] + HALF) / 0.2).astype(int), 0, G - 1)
-            np.add.at(Ck, (j, i), 1)
-        grids["C"].append(Ck)
-        grids["V"].append((Ck > 0).astype(float))
-        grids["P"].append(Ck * 0.5)
-        grids["B"].append(B * (k >= ticks // 2))
-        grids["visits"].append(Ck)
-        grids["covered"].append((Ck > 0).astype(float))
-    np.savez(folder / "maps_timeline.npz", tick=snaps, sim_time_s=snaps * 0.032,
-             **{k: np.array(v) for k, v in grids.items()})
-    (folder / "proc").mkdir(exist_ok=True)
-    (folder / "proc" / "world.json").write_text(json.dumps(
-        {"obstacles": [["rock", 3.0, -3.0, 0.3], ["tree", -3.5, 0.5, 0.15]]}), encoding="utf-8")
-    (folder / "hotspots.json").write_text(json.dumps({"validated": [
-        {"blob": 0, "tick": ticks // 2, "robot": 0, "seq": 1, "x": -2.4, "y": 2.6,
-         "center_m": centres[0].tolist(), "error_m": 0.14, "blocked": True}]}),
-        encoding="utf-8")
+    nearest = np.argmin([(X - cx) ** 2 + (Y - cy) ** 2 for cx, cy in centres], axis=0)
+    labels = np.where(blob, nearest + 1, 0)
+    np.savez(folder / "maps.npz", R=R, blob_mask=blob, blob_labels=labels, P=C * 0.5, V=V,
+             B=B, C=C, mask=mask, blob_centers=centres)
+    if timeline_period > 0:
+        _write_timeline(folder, ticks, timeline_period, events, extra, B, seed)
 
     rows = [(r, k) for k in range(0, ticks, 10) for r in range(robots) if np.isfinite(x[r, k])]
     rid = np.array([r for r, _ in rows])
@@ -125,3 +108,27 @@ def write_run(folder: Path, robots: int = 3, seed: int = 1, ticks: int = 200,
              px=tx[:, None] + rng.normal(0, 0.05, (rid.size, K)),
              py=ty[:, None] + rng.normal(0, 0.05, (rid.size, K)))
     return folder
+
+
+def _write_timeline(folder: Path, ticks: int, period: int, events: list[tuple[int, int, int]],
+                    extra: np.ndarray, B: np.ndarray, seed: int) -> None:
+    """maps_timeline.npz whose last snapshot is exactly the maps.npz state, hotspots.json."""
+    rng = np.random.default_rng(seed + 1000)  # its own stream: maps.npz stays as it was
+    jj, ii = np.nonzero(extra)
+    events = events + [(int(k), int(j), int(i)) for k, j, i in
+                       zip(rng.integers(0, ticks, jj.size), jj, ii, strict=True)] * 2
+    ev = np.array(events, dtype=np.int64).reshape(-1, 3)
+    snap = sorted({*range(0, ticks, period), ticks - 1})
+    C = np.zeros((len(snap), G, G))
+    for k, tick in enumerate(snap):
+        sel = ev[ev[:, 0] <= tick]
+        np.add.at(C[k], (sel[:, 1], sel[:, 2]), 1)
+    Bt = np.array([B if tick >= ticks // 2 else np.zeros_like(B) for tick in snap], dtype=bool)
+    period_s = 0.032
+    np.savez(folder / "maps_timeline.npz", tick=np.array(snap),
+             sim_time_s=np.array(snap) * period_s, P=C * 0.5, V=C > 0, B=Bt, C=C,
+             visits=C, covered=C > 0)
+    validated = [{"blob": 0, "tick": ticks // 3}, {"blob": 1, "tick": ticks // 2}]
+    (folder / "hotspots.json").write_text(json.dumps(
+        {"hotspots_found": 2, "validated": validated, "rejected": {"duplicate": 0, "false": 0},
+         "stop_reason": "", "stop_tick": None}), encoding="utf-8")

@@ -219,7 +219,7 @@ def test_web_viewer_listens_on_loopback_only() -> None:
 
 
 def test_launch_flags_pick_the_observer_and_fall_back_without_display(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+        monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     from rant.analysis import recording
     from rant.app import launch_cmd
 
@@ -227,18 +227,16 @@ def test_launch_flags_pick_the_observer_and_fall_back_without_display(
     with pytest.raises(SystemExit) as exc:
         parser.parse_args(["--viewer", "--serve"])
     assert exc.value.code == 2
-    args = parser.parse_args(["--serve"])
-    flags, rrd = launch_cmd._live_viewer(args, tmp_path)
-    assert flags[:3] == ["--serve", "--serve-host", "127.0.0.1"] and rrd is None
+    flags, fallback = launch_cmd.live_viewer(parser.parse_args(["--serve"]))
+    assert flags[:3] == ["--serve", "--serve-host", "127.0.0.1"] and not fallback
     assert "http://127.0.0.1:9090/" in capsys.readouterr().err
     monkeypatch.setattr(recording, "has_display", lambda: False)
-    flags, rrd = launch_cmd._live_viewer(parser.parse_args(["--viewer"]), tmp_path)
-    assert flags is None and rrd == str(tmp_path / "run.rrd")
+    flags, fallback = launch_cmd.live_viewer(parser.parse_args(["--viewer"]))
+    assert flags is None and fallback
     assert "no display" in capsys.readouterr().err
     monkeypatch.setattr(recording, "has_display", lambda: True)
-    flags, rrd = launch_cmd._live_viewer(parser.parse_args(["--viewer", "--rrd", "x.rrd"]),
-                                         tmp_path)
-    assert flags == ["--spawn"] and rrd == "x.rrd"
+    assert launch_cmd.live_viewer(parser.parse_args(["--viewer"])) == (["--spawn"], False)
+    assert launch_cmd.live_viewer(parser.parse_args([])) == (None, False)
 
 
 def test_secure_observer_checks_the_agents_passwords(tmp_path: Path) -> None:

@@ -16,7 +16,7 @@ from rant.analysis.rundata import MODE_NAMES
 from rant.core.config import load_config
 
 TICKS = 200
-SNAP = 50  # synthetic snapshot period (ticks): snapshots at 0, 50, 100, 150, final at 199
+SNAP = 50  # synthetic snapshot period (ticks): snapshots at 0, 50, 100, 150 and the end
 
 
 @pytest.fixture(autouse=True)
@@ -25,9 +25,14 @@ def _no_analytics(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("RERUN_ANALYTICS", "0")
 
 
+OBSTACLES = [["rock", 3.0, -3.0, 0.3], ["tree", -3.5, 0.5, 0.15]]
+
+
 @pytest.fixture
 def recorded(tmp_path: Path):
-    run_dir = write_run(tmp_path / "run", robots=3, ticks=TICKS, snapshot_every=SNAP)
+    run_dir = write_run(tmp_path / "run", robots=3, ticks=TICKS, timeline_period=SNAP)
+    (run_dir / "proc").mkdir(exist_ok=True)  # what the world writes at its end
+    (run_dir / "proc" / "world.json").write_text(json.dumps({"obstacles": OBSTACLES}))
     path = recording.write_recording(run_dir, tmp_path / "out" / "run.rrd", recording_id="t1")
     ents, views = read(path)
     return run_dir, path, ents, views
@@ -130,20 +135,24 @@ def test_one_colour_per_robot_for_truth_estimate_and_particles(recorded):
 
 
 def test_obstacles_from_the_world_and_hotspots_over_time(recorded):
-    _, _, ents, _ = recorded
+    run_dir, _, ents, _ = recorded
     rocks = ents["/arena/obstacles/rocks"]
     assert rocks.columns["Points2D:positions"][0] == [[3.0, -3.0]]
     assert rocks.columns["Points2D:radii"][0] == [pytest.approx(0.3)]
+    validated = json.loads((run_dir / "hotspots.json").read_text())["validated"]
+    ticks = [v["tick"] for v in validated]
     found = ents["/team/hotspots_found"]
-    assert found.at("Scalars:scalars", TICKS // 2) == [1.0]
-    assert ents["/arena/blocks"].ticks == [TICKS // 2]
-    assert "Ellipses2D" in ents["/arena/blocks"].archetypes
+    assert [found.at("Scalars:scalars", t) for t in ticks] == [[1.0], [2.0]]
+    blocks = ents["/arena/blocks"]  # the BLOCK discs around the validated blobs' centres
+    assert "Ellipses2D" in blocks.archetypes and blocks.ticks == ticks
+    centres = np.load(run_dir / "maps.npz")["blob_centers"]
+    np.testing.assert_allclose(blocks.at("Ellipses2D:centers", ticks[-1]),
+                               centres[[v["blob"] for v in validated]], rtol=1e-6)
 
 
 def test_without_optional_files_the_layout_comes_from_the_config(tmp_path: Path) -> None:
-    run_dir = write_run(tmp_path / "run", robots=1, ticks=50)
-    for name in ("particles.npz", "maps_timeline.npz", "hotspots.json", "proc/world.json"):
-        (run_dir / name).unlink()
+    run_dir = write_run(tmp_path / "run", robots=1, ticks=50)  # no timeline, no world.json
+    (run_dir / "particles.npz").unlink()
     path = recording.write_recording(run_dir)
     assert path == run_dir / "run.rrd"
     ents, _ = read(path)

@@ -67,9 +67,10 @@ RING_CAPACITY = 50_000  # samples per subscription held while the observer catch
 TRUTH_KEEP_TICKS = 4096  # ticks of truth kept to match telemetry that arrives later
 SERVE_WAIT_S = 20.0  # s (wall) ; how long the rerun server may take to listen
 DRAIN_AFTER_STOP_S = 0.5  # s (wall) ; last samples still in flight when STOP arrives
-RADIO_SERIES = {SampleRequest: "radio/up/sample_request", Bullseye: "radio/up/bullseye",
-                Telemetry: "radio/up/telemetry", SampleResponse: "radio/down/sample_response",
-                Block: "radio/down/block", StopAll: "radio/down/stop_all"}
+RADIO_SERIES: dict[type, str] = {  # message type -> its cumulative counter in the recording
+    SampleRequest: "radio/up/sample_request", Bullseye: "radio/up/bullseye",
+    Telemetry: "radio/up/telemetry", SampleResponse: "radio/down/sample_response",
+    Block: "radio/down/block", StopAll: "radio/down/stop_all"}
 
 
 @dataclass

@@ -149,23 +149,29 @@ def _log_hotspots(rec: rr.RecordingStream, run: RunData, cfg: Config) -> None:
     p = run.period_s
     path = run.path / "hotspots.json"
     hot = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    centres = np.asarray(hot.get("blob_centers_m", [] if run.maps is None
+                                 else run.maps.get("blob_centers", [])), dtype=float)
     found = sorted(hot.get("validated", []), key=lambda v: int(v["tick"]))
     scene.set_time(rec, 0, p)
     rec.log("team/hotspots_found", rr.Scalars(0.0))
     points: list[list[float]] = []
     discs: list[list[float]] = []
     for k, v in enumerate(found):
+        blob = int(v.get("blob", -1))
+        centre = v.get("center_m") or (centres[blob].tolist() if 0 <= blob < len(centres)
+                                       else None)
+        claim = [v["x"], v["y"]] if "x" in v else centre
         scene.set_time(rec, int(v["tick"]), p)
-        points.append([float(v["x"]), float(v["y"])])
-        scene.log_validated(rec, points)
-        if v.get("blocked"):
-            cx, cy = v["center_m"]
-            discs.append([float(cx), float(cy), cfg.supervisor.block_radius_m])
+        if claim is not None:
+            points.append([float(claim[0]), float(claim[1])])
+            scene.log_validated(rec, points)
+        if centre is not None and v.get("blocked", cfg.run.coordination):
+            discs.append([float(centre[0]), float(centre[1]), cfg.supervisor.block_radius_m])
             scene.log_blocks(rec, discs)
         rec.log("team/hotspots_found", rr.Scalars(float(k + 1)))
-        rec.log("events", rr.TextLog(
-            f"hotspot {k + 1} validated: robot {v['robot']} at ({v['x']:.2f}, {v['y']:.2f}) m",
-            level="INFO"))
+        who = f" by robot {v['robot']}" if "robot" in v else ""
+        where = f" at ({claim[0]:.2f}, {claim[1]:.2f}) m" if claim is not None else ""
+        rec.log("events", rr.TextLog(f"hotspot {k + 1} validated{who}{where}", level="INFO"))
 
 
 def _log_events(rec: rr.RecordingStream, run: RunData) -> None:

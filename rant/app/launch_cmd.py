@@ -70,6 +70,26 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def live_viewer(args: argparse.Namespace) -> tuple[list[str] | None, bool]:
+    """The live observer's sink flags (None: no observer), and whether to fall back to a
+    post-hoc ``RUN/run.rrd`` because ``--viewer`` found no display (it says so)."""
+    from rant.analysis.live import web_url
+    from rant.analysis.recording import has_display
+
+    if args.serve:
+        grpc = args.serve_port + 1
+        print(f"launch.py: web viewer at {web_url(args.serve_host, args.serve_port, grpc)}",
+              file=sys.stderr)
+        return ["--serve", "--serve-host", args.serve_host, "--web-port",
+                str(args.serve_port), "--grpc-port", str(grpc)], False
+    if args.viewer and not has_display():
+        print("launch.py: no display for the rerun viewer: writing the recording to "
+              "RUN/run.rrd instead (open it with `rerun RUN/run.rrd` where there is a "
+              "screen, or use --serve)", file=sys.stderr)
+        return None, True
+    return (["--spawn"] if args.viewer else None), False
+
+
 def overrides_from(args: argparse.Namespace) -> list[str]:
     """Config overrides implied by the launcher flags (then ``--set`` ones)."""
     flags = {"robots": "run.robots", "weather": "run.weather", "seed": "run.seed",
@@ -87,28 +107,6 @@ def overrides_from(args: argparse.Namespace) -> list[str]:
         out.append("run.agents_per_process=1")  # credentials and ACL are per robot
     return [*out, *args.set]
 
-
-
-def _live_viewer(args: argparse.Namespace, out: Path) -> tuple[list[str] | None, str | None]:
-    """The live observer's sink flags (None: no observer) and the post-hoc .rrd to write.
-
-    ``--viewer`` without a display says so and falls back to writing ``RUN/run.rrd``.
-    """
-    from rant.analysis.live import web_url
-    from rant.analysis.recording import has_display
-
-    if args.serve:
-        grpc = args.serve_port + 1
-        print(f"launch.py: web viewer at {web_url(args.serve_host, args.serve_port, grpc)}",
-              file=sys.stderr)
-        return ["--serve", "--serve-host", args.serve_host, "--web-port",
-                str(args.serve_port), "--grpc-port", str(grpc)], args.rrd
-    if args.viewer and not has_display():
-        rrd = args.rrd or str(out / "run.rrd")
-        print(f"launch.py: no display for the rerun viewer: writing {rrd} instead (open it "
-              f"with `rerun {rrd}` where there is a screen, or use --serve)", file=sys.stderr)
-        return None, rrd
-    return (["--spawn"] if args.viewer else None), args.rrd
 
 
 def _interrupt_on_sigterm() -> None:
@@ -136,9 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             Topology.from_listen(args.listen)
         except ValueError as exc:
             parser.error(str(exc))
+    viewer, fallback = live_viewer(args)
     cfg = resolve(load_or_exit(args.config, overrides_from(args), parser.prog), args.radio_loss)
-    out = Path(cfg.run.out)
-    viewer, rrd = _live_viewer(args, out)
     _interrupt_on_sigterm()
     try:
         results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
@@ -146,6 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LaunchError as exc:
         print(f"launch.py: error: {exc}", file=sys.stderr)
         return 1
+    out = Path(cfg.run.out)
+    rrd = args.rrd or (str(out / "run.rrd") if fallback else None)
     if args.plots or rrd:
         from rant.analysis.outputs import write_extras
 

@@ -10,8 +10,8 @@ One function per key so no process spells a key by hand. The tree:
   ``clock/done/supervisor``, ``clock/stop`` — lockstep clock (an agent's ``cmd`` is its done)
 - ``truth/all`` — true poses of the team each tick (evaluator and recorder only)
 - ``env`` — weather state; ``progress`` — run progress for the launcher
-- ``supervisor/maps`` — the shared maps every snapshot period (observers only)
 - ``alive/<role>/<k>`` — liveliness tokens
+- ``supervisor/maps`` — the shared maps every snapshot period (observers only)
 """
 
 from __future__ import annotations

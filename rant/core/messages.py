@@ -231,7 +231,7 @@ MAP_CELLS_MAX = 1000  # cells per side: a sanity bound, the paper's grid is 50
 MapBytes = Annotated[bytes, Meta(max_length=4 * MAP_CELLS_MAX * MAP_CELLS_MAX)]
 
 
-class MapsSnapshot(_Msg, tag="MAPS"):
+class MapsSnapshot(_Msg, tag="MAPS", frozen=True):
     """Supervisor -> observers (live viewer), every snapshot period: the shared maps at ``tick``.
 
     Each map is a ``cells x cells`` grid as float32 little-endian bytes, row j = y, column
@@ -344,6 +344,8 @@ class Codec:
         return msg
 
     def _run_checks(self, msg: object, sender: int | None) -> bool:
+        if isinstance(msg, MapsSnapshot):
+            return msg.valid()
         robot = getattr(msg, "robot", None)
         if robot is not None:
             if robot >= self.robots:
@@ -354,7 +356,5 @@ class Codec:
                 msg.id >= self.robots or msg.host > msg.id):
             return False
         if isinstance(msg, SupervisorDone) and len(msg.n_down) != self.robots:
-            return False
-        if isinstance(msg, MapsSnapshot) and not msg.valid():
             return False
         return not (isinstance(msg, TickStart) and any(r >= self.robots for r in msg.live))

@@ -223,7 +223,7 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     ``cfg`` must be resolved (:func:`resolve`). ``evaluate`` turns the run folder into the
     ``metrics`` and ``localisation`` blocks (the analysis layer's evaluator; None leaves
     them empty). ``viewer``: the sink flags of a live observer (``rant.analysis.live``,
-    e.g. ``["--spawn"]``), started first as one more child; it only listens, so nothing
+    e.g. ``["--spawn"]``), one more child, started before the agents (they dial it); nothing
     waits for it, and its death never ends the run. Raises :class:`LaunchError` if a child
     fails to start; ``KeyboardInterrupt`` is handled: children stopped, results written.
     """
@@ -244,19 +244,18 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     error: str | None = None
     progress = Progress(stream, quiet)
     try:
-        if observer is not None:
-            mission.spawn("observer", "rant.analysis.live",
-                          ["--listen", observer, "--connect", topo.world_local, "--connect",
-                           topo.supervisor_local, *extra_connect, *(viewer or [])])
-            extra_connect_agents = ["--connect", observer]
-        else:
-            extra_connect_agents = []
         mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
         mission.supervisor_flags = ["--listen", topo.supervisor, "--connect", topo.world_local,
                                     *extra_connect]
         mission.spawn("supervisor", "supervisor", mission.supervisor_flags)
+        to_observer: list[str] = []
+        if observer is not None:  # before the agents, which dial it
+            mission.spawn("observer", "rant.analysis.live",
+                          ["--listen", observer, "--connect", topo.world_local, "--connect",
+                           topo.supervisor_local, *extra_connect, *(viewer or [])])
+            to_observer = ["--connect", observer]
         agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
-                       *extra_connect, *extra_connect_agents]
+                       *extra_connect, *to_observer]
         if no_agents:
             remote = ["--connect", topo.world, "--connect", topo.supervisor]
             stream.write("world and supervisor are up; start each agent K (on any host, with"
