@@ -9,6 +9,7 @@ each group so no orphan survives), and always writes ``results.json``.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -214,6 +215,25 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             raise LaunchError(f"world exited with code {code}; see {world.log}")
 
 
+def spawn_observer(mission: Mission, listeners: Sequence[str], extra_connect: Sequence[str],
+                   viewer: Sequence[str]) -> list[str]:
+    """Start the live observer (``rant.analysis.live`` with sink flags ``viewer``) dialling
+    ``listeners``; returns the flags an agent adds to dial it in turn.
+
+    Agents must link to it themselves: peers do not route for each other, and an agent's
+    radio goes to the supervisor only. It listens on a loopback port (in endpoints.json), is
+    in no handshake and publishes nothing, so nothing ever waits for it.
+    """
+    observer = free_tcp_endpoint()
+    path = mission.out / "endpoints.json"
+    known = json.loads(path.read_text()) if path.exists() else {}
+    write_json_atomic(path, {**known, "observer": observer})
+    mission.spawn("observer", "rant.analysis.live",
+                  ["--listen", observer, *(a for ep in listeners for a in ("--connect", ep)),
+                   *extra_connect, *viewer])
+    return ["--connect", observer]
+
+
 def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = False,
            no_agents: bool = False, world_listen: str | None = None,
            connect: Sequence[str] = (), stream: TextIO | None = None,
@@ -233,10 +253,8 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     (out / "config.toml").write_text(cfg.to_toml())
     topo = (Topology.from_listen(world_listen) if world_listen
             else Topology(free_tcp_endpoint(), free_tcp_endpoint()))
-    # Agents dial the observer too: peers do not route, and their radio goes to the supervisor.
-    observer = free_tcp_endpoint() if viewer is not None else None
-    write_json_atomic(out / "endpoints.json", {"world": topo.world, "supervisor": topo.supervisor,
-                                               **({"observer": observer} if observer else {})})
+    write_json_atomic(out / "endpoints.json", {"world": topo.world,
+                                               "supervisor": topo.supervisor})
     mission = Mission(cfg, out)
     extra_connect = [a for c in connect for a in ("--connect", c)]
     t0 = time.monotonic()
@@ -248,12 +266,8 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
         mission.supervisor_flags = ["--listen", topo.supervisor, "--connect", topo.world_local,
                                     *extra_connect]
         mission.spawn("supervisor", "supervisor", mission.supervisor_flags)
-        to_observer: list[str] = []
-        if observer is not None:  # before the agents, which dial it
-            mission.spawn("observer", "rant.analysis.live",
-                          ["--listen", observer, "--connect", topo.world_local, "--connect",
-                           topo.supervisor_local, *extra_connect, *(viewer or [])])
-            to_observer = ["--connect", observer]
+        to_observer = [] if viewer is None else spawn_observer(  # before the agents dial it
+            mission, [topo.world_local, topo.supervisor_local], extra_connect, viewer)
         agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
                        *extra_connect, *to_observer]
         if no_agents:
