@@ -215,6 +215,7 @@ def test_web_viewer_listens_on_loopback_only() -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+    assert _listeners(ports[0]) == _listeners(ports[1]) == set()  # stopped, no orphan server
     assert "127.0.0.1%3A" in live.web_url("127.0.0.1", ports[1], ports[0])
 
 
@@ -282,3 +283,25 @@ def test_a_run_with_a_live_observer_has_the_results_of_one_without(tmp_path: Pat
     assert not any(t.endswith("lost") for t in texts), texts
     done = verify(rrd, tmp_path / "xdg")
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.slow
+def test_a_secure_run_streams_to_its_observer(tmp_path: Path) -> None:
+    """Under --secure the agents' links to the observer carry their credentials: it checks
+    them against the folder's credentials.txt, and the ACL lets it subscribe to truth."""
+    from rant.analysis.mission import run_mission
+    from rant.core.config import override
+    from rant.launch.launcher import resolve
+    from rant.security.generate import generate
+
+    generate(tmp_path / "sec", robots=2)
+    cfg = resolve(load_config(overrides=[
+        f'run.out="{tmp_path / "run"}"', "run.robots=2", "run.duration_s=6.4", "run.seed=4",
+        override("transport.zenoh_config", str(tmp_path / "sec" / "{role}.json5"))]))
+    rrd = tmp_path / "live.rrd"
+    res = run_mission(cfg, quiet=True, viewer=["--rrd", str(rrd)])
+    assert res["stop_reason"] == "time_limit"
+    ents, _ = read(rrd)
+    for r in (0, 1):
+        assert max(ents[f"/arena/robots/{r}/truth"].ticks) == res["ticks"] - 1
+        assert ents[f"/arena/robots/{r}/estimate"].ticks  # the agent's link was let in

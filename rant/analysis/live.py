@@ -61,7 +61,9 @@ from rant.core.messages import (
 )
 
 # Streaming, not the run: nothing here can change a result.
-FLUSH_PERIOD_S = 0.1  # s (wall) ; buffered samples go to rerun 10 times a second: smooth enough
+# s (wall) ; buffered samples go to rerun 5 times a second: a live view that keeps up, at
+# about half the CPU of 10 (each flush is ~9 send_columns per robot, ~100 us each)
+FLUSH_PERIOD_S = 0.2
 POLL_S = 0.02  # s (wall) ; the ring buffers are read 50 times a second
 RING_CAPACITY = 50_000  # samples per subscription held while the observer catches up
 TRUTH_KEEP_TICKS = 4096  # ticks of truth kept to match telemetry that arrives later
@@ -297,6 +299,16 @@ def _wait_listening(host: str, port: int, proc: subprocess.Popen[bytes], seconds
     raise RuntimeError(f"the rerun server did not listen on {host}:{port} within {seconds} s")
 
 
+def _pdeathsig() -> Any:
+    """A preexec function for a child that gets SIGTERM when its parent dies (Linux prctl);
+    ``ctypes`` is loaded here, in the parent, so the child runs one foreign call only."""
+    import ctypes
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    pr_set_pdeathsig, sigterm = 1, int(signal.SIGTERM)
+    return lambda: prctl(pr_set_pdeathsig, sigterm)
+
+
 def web_url(host: str, web_port: int, grpc_port: int) -> str:
     """The address to open in a browser for a web viewer served on ``host``."""
     shown = socket.gethostname() if host in ("0.0.0.0", "::") else host
@@ -304,17 +316,36 @@ def web_url(host: str, web_port: int, grpc_port: int) -> str:
     return f"http://{shown}:{web_port}/?url={grpc}"
 
 
+def rerun_binary() -> str:
+    """The rerun CLI's own executable, not the Python wrapper on PATH (which runs it as a
+    child and would leave it behind when stopped)."""
+    import os
+
+    if os.environ.get("RERUN_CLI_PATH"):
+        return os.environ["RERUN_CLI_PATH"]
+    try:
+        import rerun_cli
+    except ImportError:
+        return shutil.which("rerun") or "rerun"
+    here = Path(rerun_cli.__file__).parent
+    for cand in (here / "Rerun.app" / "Contents" / "MacOS" / "Rerun", here / "rerun.exe",
+                 here / "rerun"):
+        if cand.exists():
+            return str(cand)
+    return shutil.which("rerun") or "rerun"
+
+
 def serve(host: str, grpc_port: int, web_port: int) -> tuple[subprocess.Popen[bytes], str]:
     """Start ``rerun --serve-web`` bound to ``host``; the server and the gRPC url to log to.
 
-    The server is this process's child in its process group, so whoever stops the observer
-    (the launcher kills its group) stops the server too.
+    The server runs in a session of its own, so the signal that stops the observer (the
+    launcher signals its group) leaves it up until the observer has sent its last data and
+    stops it; on Linux it also dies with the observer (``PR_SET_PDEATHSIG``).
     """
-    exe = shutil.which("rerun")
-    cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
-    cmd += ["--serve-web", "--bind", host, "--port", str(grpc_port),
+    cmd = [rerun_binary(), "--serve-web", "--bind", host, "--port", str(grpc_port),
             "--web-viewer-port", str(web_port)]
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, start_new_session=True,
+                            preexec_fn=_pdeathsig() if sys.platform == "linux" else None)
     local = "127.0.0.1" if host in ("0.0.0.0", "::") else host
     try:
         _wait_listening(local, grpc_port, proc, SERVE_WAIT_S)
@@ -512,6 +543,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 live = LiveScene(rec, cfg)
                 live.finish(observe(cfg, feed, live, halt))
                 rec.flush()
+            except RuntimeError as exc:  # the viewer went away (closed, killed): say so
+                print(f"observer: rerun sink failed: {exc}", file=sys.stderr)
             finally:
                 rec.disconnect()
                 if server is not None:

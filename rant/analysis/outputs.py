@@ -1,6 +1,8 @@
 """Optional outputs of a finished run: PNG figures and a rerun recording.
 
-Made after the run from its folder, so they never touch the lockstep hot path.
+Made after the run from its folder, so they never touch the lockstep hot path. The live
+view of a run while it runs is :mod:`rant.analysis.live` (``launch.py --viewer``,
+``--serve``); both draw the scene of :mod:`rant.analysis.scene`.
 """
 
 from __future__ import annotations

@@ -83,9 +83,10 @@ def live_viewer(args: argparse.Namespace) -> tuple[list[str] | None, bool]:
         return ["--serve", "--serve-host", args.serve_host, "--web-port",
                 str(args.serve_port), "--grpc-port", str(grpc)], False
     if args.viewer and not has_display():
-        print("launch.py: no display for the rerun viewer: writing the recording to "
-              "RUN/run.rrd instead (open it with `rerun RUN/run.rrd` where there is a "
-              "screen, or use --serve)", file=sys.stderr)
+        where = str(Path(args.out) / "run.rrd") if args.out else "RUN/run.rrd"
+        print(f"launch.py: no display for the rerun viewer: writing the recording to {where} "
+              f"instead (open it with `rerun {where}` where there is a screen, or use --serve)",
+              file=sys.stderr)
         return None, True
     return (["--spawn"] if args.viewer else None), False
 
