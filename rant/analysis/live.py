@@ -543,6 +543,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 live = LiveScene(rec, cfg)
                 live.finish(observe(cfg, feed, live, halt))
                 rec.flush()
+                print(f"observer: {live.latest_truth + 1} ticks drawn, "
+                      f"{live.missed_truth} missed, {time.process_time():.2f} s CPU", flush=True)
             except RuntimeError as exc:  # the viewer went away (closed, killed): say so
                 print(f"observer: rerun sink failed: {exc}", file=sys.stderr)
             finally:
