@@ -153,7 +153,7 @@ class LiveScene:
                 f"{k} {getattr(msg, k)}" for k in msg.__struct_fields__), "INFO")
 
     def _truth(self, msg: Truth) -> None:
-        if self.latest_truth >= 0 and msg.tick > self.latest_truth + 1:
+        if msg.tick > self.latest_truth + 1:  # from tick 0: a late start is a miss too
             self.missed_truth += msg.tick - self.latest_truth - 1
         self.latest_truth = max(self.latest_truth, msg.tick)
         self.truth_at[msg.tick] = (msg.robots, msg.x, msg.y)

@@ -34,6 +34,9 @@ from rant.net.transport import free_tcp_endpoint
 STOP_GRACE_S = 15.0  # s (wall): how long children get to write outputs after STOP
 
 
+OBSERVER_POLL_S = 0.05  # s (wall) ; how often the launcher looks for the observer's listener
+
+
 class LaunchError(RuntimeError):
     """A child process failed to start or the run could not be set up."""
 
@@ -222,15 +225,26 @@ def spawn_observer(mission: Mission, listeners: Sequence[str], extra_connect: Se
 
     Agents must link to it themselves: peers do not route for each other, and an agent's
     radio goes to the supervisor only. It listens on a loopback port (in endpoints.json), is
-    in no handshake and publishes nothing, so nothing ever waits for it.
+    in no handshake and publishes nothing, so nothing waits for it once the run is going.
+    Before that, the launcher gives it up to ``clock.startup_timeout_s`` to open its
+    listener (a dead observer ends the wait), so it hears the run from its first tick.
     """
+    import socket
+
     observer = free_tcp_endpoint()
     path = mission.out / "endpoints.json"
     known = json.loads(path.read_text()) if path.exists() else {}
     write_json_atomic(path, {**known, "observer": observer})
-    mission.spawn("observer", "rant.analysis.live",
-                  ["--listen", observer, *(a for ep in listeners for a in ("--connect", ep)),
-                   *extra_connect, *viewer])
+    dial = [a for ep in listeners for a in ("--connect", ep)]
+    child = mission.spawn("observer", "rant.analysis.live",
+                          ["--listen", observer, *dial, *extra_connect, *viewer])
+    host, port = observer.split("/", 1)[1].rsplit(":", 1)
+    end = time.monotonic() + mission.cfg.clock.startup_timeout_s
+    while child.alive() and time.monotonic() < end:
+        with socket.socket() as probe:  # a port has no event to wait on: poll it
+            if probe.connect_ex((host, int(port))) == 0:
+                break
+        time.sleep(OBSERVER_POLL_S)
     return ["--connect", observer]
 
 
