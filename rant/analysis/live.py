@@ -33,7 +33,7 @@ import sys
 import threading
 import time
 import urllib.parse
-from collections import defaultdict
+from collections import defaultdict, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,9 +89,12 @@ class LiveScene:
     """Decoded messages in, batched rerun calls out; no transport, so tests can feed it."""
 
     def __init__(self, rec: Any, cfg: Config) -> None:
+        import rerun as rr
+
         from rant.analysis import scene
         from supervisor.referee import Referee
 
+        self.rr = rr
         self.rec = rec
         self.cfg = cfg
         self.scene = scene
@@ -102,6 +105,7 @@ class LiveScene:
         self.blob_mask = np.asarray(field_.blob_mask, dtype=bool)
         self.tracks = [_Track() for _ in range(self.robots)]
         self.truth_at: dict[int, tuple[list[int], list[float], list[float]]] = {}
+        self.truth_order: deque[int] = deque()  # ticks of truth_at, oldest first
         self.latest_truth = -1
         self.counts: dict[str, int] = defaultdict(int)  # cumulative, as sent to rerun
         self.heard: dict[str, list[int]] = defaultdict(list)  # ticks of messages since then
@@ -115,12 +119,7 @@ class LiveScene:
         scene.log_scene(rec, self.robots, walls, obstacles, _mode_names())
         scene.log_field(rec, self.half, field_.R, field_.centres_m)
         scene.set_time(rec, 0, self.period)
-        rec.log("team/hotspots_found", self._scalars(0.0))
-
-    def _scalars(self, value: float) -> Any:
-        import rerun as rr
-
-        return rr.Scalars(value)
+        rec.log("team/hotspots_found", rr.Scalars(0.0))
 
     # ------------------------------------------------------------------ messages in
 
@@ -144,7 +143,7 @@ class LiveScene:
             if msg.hotspots != self.hotspots:
                 self.hotspots = msg.hotspots
                 self.scene.set_time(self.rec, msg.tick, self.period)
-                self.rec.log("team/hotspots_found", self._scalars(float(msg.hotspots)))
+                self.rec.log("team/hotspots_found", self.rr.Scalars(float(msg.hotspots)))
         elif isinstance(msg, MapsSnapshot):
             self._maps(msg)
         elif isinstance(msg, EnvState) and not self.env_seen:
@@ -156,10 +155,11 @@ class LiveScene:
         if msg.tick > self.latest_truth + 1:  # from tick 0: a late start is a miss too
             self.missed_truth += msg.tick - self.latest_truth - 1
         self.latest_truth = max(self.latest_truth, msg.tick)
+        if msg.tick not in self.truth_at:
+            self.truth_order.append(msg.tick)
         self.truth_at[msg.tick] = (msg.robots, msg.x, msg.y)
-        if len(self.truth_at) > TRUTH_KEEP_TICKS:
-            for t in sorted(self.truth_at)[: len(self.truth_at) - TRUTH_KEEP_TICKS]:
-                del self.truth_at[t]
+        while len(self.truth_order) > TRUTH_KEEP_TICKS:
+            self.truth_at.pop(self.truth_order.popleft(), None)
         for r, x, y, th in zip(msg.robots, msg.x, msg.y, msg.theta, strict=False):
             if r < self.robots:
                 self.tracks[r].truth.append((msg.tick, x, y, th))
@@ -175,10 +175,8 @@ class LiveScene:
                             self.blob_mask)
 
     def _event(self, tick: int, text: str, level: str) -> None:
-        import rerun as rr
-
         self.scene.set_time(self.rec, tick, self.period)
-        self.rec.log("events", rr.TextLog(text, level=level))
+        self.rec.log("events", self.rr.TextLog(text, level=level))
 
     def alive(self, robot: int, alive: bool) -> None:
         """An agent's liveliness token came or went: lost and rejoined robots as events."""
@@ -275,12 +273,6 @@ def _mode_names() -> tuple[str, ...]:
 
 
 # ---------------------------------------------------------------------- sinks
-
-
-def _free_port(host: str) -> int:
-    with socket.socket() as s:
-        s.bind((host, 0))
-        return int(s.getsockname()[1])
 
 
 def _wait_listening(host: str, port: int, proc: subprocess.Popen[bytes], seconds: float) -> None:
