@@ -1,5 +1,6 @@
 """The shared maps over time: a snapshot every ``supervisor.snapshot_period_s`` sim seconds.
 
+Each snapshot is also published on ``supervisor/maps`` (MapsSnapshot) for live viewers.
 Snapshots are copies taken after a tick is closed (its SUPERVISOR_DONE is out), so they
 sit outside the tick's critical path and change no result. At the end (and after the last
 tick) they are written to ``maps_timeline.npz``: ``tick`` (K,), ``sim_time_s`` (K,), and
@@ -17,6 +18,8 @@ import numpy as np
 from rant.core.config import Config
 from rant.core.contract import Judge
 from rant.core.keys import Keys
+from rant.core.messages import MapsSnapshot
+from rant.net.radio import put
 from rant.net.transport import Node
 
 TIMELINE = "maps_timeline.npz"
@@ -32,6 +35,8 @@ class MapTimeline:
         self.cells = cfg.supervisor.grid_cells
         self.ticks: list[int] = []
         self.maps: dict[str, list[np.ndarray]] = {k: [] for k in MAPS}
+        # Live viewers get each snapshot too (never counted: no digest, no result sees it).
+        self.pub = node.publisher(keys.maps())
 
     def after_tick(self, tick: int, judge: Judge) -> None:
         """``tick`` ticks are done: snapshot the maps if a period has passed."""
@@ -43,6 +48,8 @@ class MapTimeline:
         self.ticks.append(tick)
         for k in MAPS:
             self.maps[k].append(np.array(state[k], copy=True))
+        put(self.pub, "", MapsSnapshot.of(tick, tick * self.period_s, {
+            **state, "visits": state["C"], "covered": state["V"]}))
 
     def state(self) -> dict[str, Any]:
         """Plain arrays, for the supervisor's checkpoint (dtypes as the maps': P float64,

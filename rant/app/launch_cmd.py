@@ -74,8 +74,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-agents", action="store_true",
                    help="start only world and supervisor; agents join with python -m agent")
     p.add_argument("--plots", action="store_true", help="write PNG figures into the run folder")
-    p.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the run")
-    p.add_argument("--viewer", action="store_true", help="open the rerun viewer afterwards")
+    p.add_argument("--rrd", metavar="PATH", help="write a rerun recording of the run (after it)")
+    live = p.add_mutually_exclusive_group()
+    live.add_argument("--viewer", action="store_true",
+                      help="stream the run live to the native rerun viewer (no display: "
+                           "writes RUN/run.rrd instead)")
+    live.add_argument("--serve", action="store_true",
+                      help="stream the run live to a web viewer (for a headless machine)")
+    p.add_argument("--serve-host", default="127.0.0.1", metavar="ADDR",
+                   help="address the web viewer binds (default 127.0.0.1; 0.0.0.0 for every "
+                        "interface)")
+    p.add_argument("--serve-port", type=int, default=9090, metavar="PORT",
+                   help="web viewer's page port (default 9090); its data port is PORT+1")
     p.add_argument("--quiet", action="store_true", help="no progress line, no summary")
 
 
@@ -119,6 +129,27 @@ def labelled_overrides(args: argparse.Namespace) -> list[tuple[str, str]]:
     return [*out, *label_sets(args.set)]
 
 
+def live_viewer(args: argparse.Namespace) -> tuple[list[str] | None, bool]:
+    """The live observer's sink flags (None: no observer), and whether to fall back to a
+    post-hoc ``RUN/run.rrd`` because ``--viewer`` found no display (it says so)."""
+    from rant.analysis.live import web_url
+    from rant.analysis.recording import has_display
+
+    if args.serve:
+        grpc = args.serve_port + 1
+        print(f"launch.py: web viewer at {web_url(args.serve_host, args.serve_port, grpc)}",
+              file=sys.stderr)
+        return ["--serve", "--serve-host", args.serve_host, "--web-port",
+                str(args.serve_port), "--grpc-port", str(grpc)], False
+    if args.viewer and not has_display():
+        where = str(Path(args.out) / "run.rrd") if args.out else "RUN/run.rrd"
+        print(f"launch.py: no display for the rerun viewer: writing the recording to {where} "
+              f"instead (open it with `rerun {where}` where there is a screen, or use --serve)",
+              file=sys.stderr)
+        return None, True
+    return (["--spawn"] if args.viewer else None), False
+
+
 def overrides_from(args: argparse.Namespace) -> list[str]:
     """Config overrides implied by the launcher flags (then ``--set`` ones)."""
     return [text for text, _ in labelled_overrides(args)]
@@ -156,18 +187,20 @@ def run_parsed(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     from rant.analysis.mission import run_mission
 
     cfg = check(args, parser)
+    viewer, fallback = live_viewer(args)
     install_signal_handlers((signal.SIGTERM,))  # SIGTERM stops the mission as Ctrl-C does
     try:
         results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
-                              world_listen=args.listen, connect=args.connect)
+                              world_listen=args.listen, connect=args.connect, viewer=viewer)
     except LaunchError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 1
     out = Path(cfg.run.out)
-    if args.plots or args.rrd or args.viewer:
+    rrd = args.rrd or (str(out / "run.rrd") if fallback else None)
+    if args.plots or rrd:
         from rant.analysis.outputs import write_extras
 
-        write_extras(out, plots=args.plots, rrd=args.rrd, viewer=args.viewer)
+        write_extras(out, plots=args.plots, rrd=rrd, viewer=False)
     return 130 if results.get("stop_reason") == "interrupted" else 0
 
 

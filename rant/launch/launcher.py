@@ -9,6 +9,7 @@ each group so no orphan survives), and always writes ``results.json``.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -29,6 +30,8 @@ from rant.launch.results import (
 )
 from rant.net.topology import Topology
 from rant.net.transport import free_tcp_endpoint
+
+OBSERVER_POLL_S = 0.05  # s (wall) ; how often the launcher looks for the observer's listener
 
 
 class LaunchError(RuntimeError):
@@ -239,7 +242,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 # a failed start. Death by a signal is a fault the run itself survives.
                 for c in mission.children:
                     code = c.proc.poll()
-                    if code is not None and code > 0:
+                    if code is not None and code > 0 and c.name != "observer":
                         raise LaunchError(
                             f"{c.name} failed to start (exit code {code}); see {c.log}")
             if supervisor.proc.poll() not in (None, 0):
@@ -261,15 +264,48 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             raise LaunchError(f"world exited with code {code}; see {world.log}")
 
 
+def spawn_observer(mission: Mission, listeners: Sequence[str], extra_connect: Sequence[str],
+                   viewer: Sequence[str]) -> list[str]:
+    """Start the live observer (``rant.analysis.live`` with sink flags ``viewer``) dialling
+    ``listeners``; returns the flags an agent adds to dial it in turn.
+
+    Agents must link to it themselves: peers do not route for each other, and an agent's
+    radio goes to the supervisor only. It listens on a loopback port (in endpoints.json), is
+    in no handshake and publishes nothing, so nothing waits for it once the run is going.
+    Before that, the launcher gives it up to ``clock.startup_timeout_s`` to open its
+    listener (a dead observer ends the wait), so it hears the run from its first tick.
+    """
+    import socket
+
+    observer = free_tcp_endpoint()
+    path = mission.out / "endpoints.json"
+    known = json.loads(path.read_text()) if path.exists() else {}
+    write_json_atomic(path, {**known, "observer": observer})
+    dial = [a for ep in listeners for a in ("--connect", ep)]
+    child = mission.spawn("observer", "rant.analysis.live",
+                          ["--listen", observer, *dial, *extra_connect, *viewer])
+    host, port = observer.split("/", 1)[1].rsplit(":", 1)
+    end = time.monotonic() + mission.cfg.clock.startup_timeout_s
+    while child.alive() and time.monotonic() < end:
+        with socket.socket() as probe:  # a port has no event to wait on: poll it
+            if probe.connect_ex((host, int(port))) == 0:
+                break
+        time.sleep(OBSERVER_POLL_S)
+    return ["--connect", observer]
+
+
 def _spawn_processes(mission: Mission, cfg: Config, topo: Topology,
-                     extra_connect: list[str], no_agents: bool, stream: TextIO) -> None:
+                     extra_connect: list[str], no_agents: bool, stream: TextIO,
+                     viewer: Sequence[str] | None = None) -> None:
     """The paper's runtime: world, supervisor and agent hosts as OS processes of their own."""
     mission.spawn("world", "world", ["--listen", topo.world, *extra_connect])
     mission.supervisor_flags = ["--listen", topo.supervisor, "--connect", topo.world_local,
                                 *extra_connect]
     mission.spawn("supervisor", "supervisor", mission.supervisor_flags)
+    to_observer = [] if viewer is None else spawn_observer(  # before the agents dial it
+        mission, [topo.world_local, topo.supervisor_local], extra_connect, viewer)
     agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
-                   *extra_connect]
+                   *extra_connect, *to_observer]
     if no_agents:
         remote = ["--connect", topo.world, "--connect", topo.supervisor]
         stream.write("world and supervisor are up; start each agent K (on any host, with"
@@ -287,13 +323,16 @@ def _spawn_processes(mission: Mission, cfg: Config, topo: Topology,
 
 def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = False,
            no_agents: bool = False, world_listen: str | None = None,
-           connect: Sequence[str] = (), stream: TextIO | None = None) -> dict[str, Any]:
+           connect: Sequence[str] = (), stream: TextIO | None = None,
+           viewer: Sequence[str] | None = None) -> dict[str, Any]:
     """Run one mission in its deployment's processes; returns the results dict (also on disk).
 
     ``cfg`` must be resolved (:func:`resolve`). ``evaluate`` turns the run folder into the
     ``metrics`` and ``localisation`` blocks (the analysis layer's evaluator; None leaves
-    them empty). Raises :class:`LaunchError` if a child fails to start;
-    ``KeyboardInterrupt`` is handled: children stopped, results written.
+    them empty). ``viewer``: the sink flags of a live observer (``rant.analysis.live``,
+    e.g. ``["--spawn"]``), one more child, started before the agents (they dial it); nothing
+    waits for it, and its death never ends the run. Raises :class:`LaunchError` if a child
+    fails to start; ``KeyboardInterrupt`` is handled: children stopped, results written.
     """
     stream = stream or sys.stderr
     out = Path(cfg.run.out)
@@ -312,11 +351,13 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     try:
         if cfg.run.deployment == "one-process":
             # Every role in one child on one session (rant.launch.oneprocess): the observer
-            # below and agents elsewhere still reach it on the world's listener.
+            # and agents elsewhere still reach it on the world's listener.
+            to_observer = [] if viewer is None else spawn_observer(
+                mission, [topo.world_local], extra_connect, viewer)
             mission.spawn("mission", "rant.launch.oneprocess",
-                          ["--listen", topo.world, *extra_connect])
+                          ["--listen", topo.world, *extra_connect, *to_observer])
         else:
-            _spawn_processes(mission, cfg, topo, extra_connect, no_agents, stream)
+            _spawn_processes(mission, cfg, topo, extra_connect, no_agents, stream, viewer)
         _watch(mission, cfg, topo, progress)
     except KeyboardInterrupt:
         interrupted = True

@@ -86,10 +86,11 @@ def world_grants(k: Keys, robots: int) -> dict[str, Flows]:
     out = {
         "supervisor": Flows(
             ingress={PUT: [k.supervisor_done(), k.ready("supervisor")],
-                     SUB: [k.tick(), k.stop(), k.hello("world"), k.cmd("*"), k.radio_up("*")],
+                     SUB: [k.tick(), k.resync(), k.stop(), k.hello("world"), k.cmd("*"),
+                           k.radio_up("*")],
                      TOKEN: [k.alive("supervisor")], LSUB: [alive], LQUERY: [alive]},
-            # The world re-sends agents' commands to a restarted supervisor (resync).
-            egress={PUT: [k.tick(), k.stop(), k.hello("world"), k.cmd("*")],
+            # A restarted supervisor gets the tick in progress on the world's own key.
+            egress={PUT: [k.tick(), k.resync(), k.stop(), k.hello("world")],
                     SUB: [k.cmd("*"), k.supervisor_done(), f"{k.root}/clock/ready/**"],
                     TOKEN: [alive], LSUB: [alive], LQUERY: [alive]}),
         "observer": _observer(),
@@ -110,11 +111,12 @@ def supervisor_grants(k: Keys, robots: int) -> dict[str, Flows]:
     alive = f"{k.root}/alive/**"
     out = {
         "world": Flows(
-            ingress={PUT: [k.tick(), k.stop(), k.hello("world"), k.cmd("*")],
+            ingress={PUT: [k.tick(), k.resync(), k.stop(), k.hello("world")],
                      SUB: [k.cmd("*"), k.supervisor_done(), f"{k.root}/clock/ready/**"],
                      TOKEN: [k.alive("world")], LSUB: [alive], LQUERY: [alive]},
             egress={PUT: [k.supervisor_done(), k.ready("supervisor")],
-                    SUB: [k.tick(), k.cmd("*"), k.radio_up("*"), k.stop(), k.hello("world")],
+                    SUB: [k.tick(), k.resync(), k.cmd("*"), k.radio_up("*"), k.stop(),
+                          k.hello("world")],
                     TOKEN: [k.alive("supervisor")], LSUB: [alive], LQUERY: [alive]}),
         "observer": _observer(),
     }
