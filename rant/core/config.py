@@ -60,6 +60,7 @@ class ClockSection:
     world_poll_s: float
     launcher_poll_s: float
     progress_line_s: float
+    one_process_idle_s: float
 
 
 @dataclass(frozen=True)

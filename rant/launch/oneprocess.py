@@ -4,7 +4,9 @@ All roles share one Zenoh session, so every message still crosses Zenoh on the s
 and in the same encoding, by local routing, with no sockets between roles; the launcher's
 observer and agents on other hosts may still connect to its listener. One thread steps
 the roles' reactors (``handle``, ``advance``, ``idle``) in tick order -- world, supervisor,
-agents -- instead of one thread per role, which under the GIL cost what the sockets saved
+agents -- polling each role's Zenoh FIFO channels (a put from the same session is in the
+channel when the put returns; a Python callback would run later on a Zenoh thread), instead
+of one thread per role, which under the GIL cost what the sockets saved
 (DESIGN section 8). Each role keeps its own inbox, counters, streams and digest, so the
 results equal the multi-process runtime's for the same config and seed (tested).
 
@@ -16,7 +18,6 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from typing import Protocol
@@ -51,15 +52,6 @@ class Role(Protocol):
     def wait_s(self) -> float: ...
 
 
-class Doorbell(threading.Event):
-    """Set when a sample reaches any role's inbox, so an idle loop can sleep on it."""
-
-    def ring_wait(self, timeout: float) -> None:
-        """Block until a sample arrives or ``timeout`` seconds pass."""
-        self.wait(max(timeout, 0.0))
-        self.clear()
-
-
 def step_all(roles: Sequence[Role]) -> bool:
     """One pass in tick order: each role takes its samples and moves on; True if any did."""
     moved = False
@@ -73,14 +65,18 @@ def step_all(roles: Sequence[Role]) -> bool:
     return moved
 
 
-def drive(world: WorldProcess, roles: Sequence[Role], bell: Doorbell) -> str:
-    """Step every role until the world's run is over; returns the stop reason."""
+def drive(world: WorldProcess, roles: Sequence[Role], idle_s: float) -> str:
+    """Step every role until the world's run is over; returns the stop reason.
+
+    Within a tick every put is local and lands in its subscriber's channel at once, so the
+    loop only sleeps (``idle_s``) while nothing can move: joining, or a remote peer.
+    """
     while world.phase != OVER:
         moved = step_all(roles)
         for role in roles:
             role.idle(not moved)
         if not moved:
-            bell.ring_wait(min(role.wait_s() for role in roles))
+            time.sleep(min(idle_s, *(role.wait_s() for role in roles)))
     return world.stop_reason
 
 
@@ -93,8 +89,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
     sim, judge = default_sim(cfg), default_judge(cfg)
     minds = {r: default_mind(cfg, r) for r in range(cfg.run.robots)}
     with zenoh.open(make_config(cfg.transport, listen, connect, "world")) as session:
-        bell = Doorbell()
-        nodes = [Node(session=session, wake=bell) for _ in range(2 + len(groups))]
+        nodes = [Node(session=session, poll=True) for _ in range(2 + len(groups))]
         world = WorldProcess(cfg, nodes[0], sim)
         world.ticker.truth.open_journal(out, cfg.run.robots)
         sup = SupervisorProcess(cfg, nodes[1], judge)
@@ -102,7 +97,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
         hosts = [AgentHost(cfg, g, n, {r: minds[r] for r in g})
                  for g, n in zip(groups, nodes[2:], strict=True)]
         try:
-            reason = drive(world, [world, sup, *hosts], bell)
+            reason = drive(world, [world, sup, *hosts], cfg.clock.one_process_idle_s)
             world.announce_stop(reason)
         except (KeyboardInterrupt, StartupError, SupervisorLostError, WorldGoneError,
                 TimeoutError) as exc:

@@ -12,7 +12,6 @@ import contextlib
 import json
 import queue
 import socket
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,6 +20,8 @@ from typing import Any
 import zenoh
 
 from rant.core.config import TransportSection
+
+POLL_STEP_S = 0.0005  # s (wall): a polled Node waiting for a sample looks this often
 
 
 @dataclass(frozen=True)
@@ -85,23 +86,29 @@ class Node:
     """
 
     def __init__(self, conf: zenoh.Config | None = None,
-                 session: zenoh.Session | None = None,
-                 wake: threading.Event | None = None) -> None:
+                 session: zenoh.Session | None = None, poll: bool = False,
+                 channel_size: int = 65536) -> None:
         """Open a session of its own from ``conf``, or share ``session`` (not closed here).
 
         Roles sharing one session (the one-process deployment) each get their own Node:
-        their own inbox, publishers and tokens, on the same keys as ever; ``wake`` is set
-        whenever a sample arrives, so one loop serving them all can sleep on it.
+        their own inbox, publishers and tokens, on the same keys as ever. With ``poll``
+        every subscription feeds a Zenoh FIFO channel of ``channel_size`` samples that
+        :meth:`drain` empties: a put from the same session is in the channel when the put
+        returns (no thread hand-off, about 1.4 us), where a Python callback runs later on
+        a Zenoh thread. A channel is sized for many ticks of traffic: a full one would
+        block its publisher.
         """
         self.own_session = session is None
-        self.wake = wake
         if session is None:
             assert conf is not None, "a Node needs a config or a session to share"
             session = zenoh.open(conf)
         self.session = session
+        self.poll = poll
+        self.channel_size = channel_size
         self.inbox: queue.SimpleQueue[Inbound] = queue.SimpleQueue()
         self.max_backlog = 0  # deepest inbox seen: stays bounded when the loop keeps up
         self._subs: list[Any] = []
+        self._channels: list[tuple[str, Any, bool]] = []  # topic, subscriber, liveliness?
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._tokens: list[zenoh.LivelinessToken] = []
 
@@ -127,26 +134,32 @@ class Node:
 
     def subscribe(self, key: str, topic: str) -> None:
         """Deliver every sample on ``key`` (may hold wildcards) to the inbox as ``topic``."""
+        if self.poll:
+            sub = self.session.declare_subscriber(
+                key, zenoh.handlers.FifoChannel(self.channel_size))
+            self._subs.append(sub)
+            self._channels.append((topic, sub, False))
+            return
         put = self.inbox.put
-        wake = self.wake
 
         def on_sample(sample: zenoh.Sample) -> None:
             put(Inbound(topic, str(sample.key_expr), sample.payload.to_bytes()))
-            if wake is not None:
-                wake.set()
 
         self._subs.append(self.session.declare_subscriber(key, on_sample))
 
     def watch_alive(self, key: str, topic: str = "alive") -> None:
         """Deliver liveliness PUT / DELETE of tokens matching ``key`` (history included)."""
+        if self.poll:
+            sub = self.session.liveliness().declare_subscriber(
+                key, zenoh.handlers.FifoChannel(self.channel_size), history=True)
+            self._subs.append(sub)
+            self._channels.append((topic, sub, True))
+            return
         put = self.inbox.put
         delete = zenoh.SampleKind.DELETE
-        wake = self.wake
 
         def on_token(sample: zenoh.Sample) -> None:
             put(Inbound(topic, str(sample.key_expr), b"", sample.kind != delete))
-            if wake is not None:
-                wake.set()
 
         self._subs.append(
             self.session.liveliness().declare_subscriber(key, on_token, history=True))
@@ -173,6 +186,8 @@ class Node:
 
     def next(self, timeout: float) -> Inbound | None:
         """The next inbound sample, or None after ``timeout`` seconds."""
+        if self.poll:
+            return self._next_polled(timeout)
         try:
             item = self.inbox.get(timeout=max(timeout, 0.0))
         except queue.Empty:
@@ -183,14 +198,39 @@ class Node:
         return item
 
     def drain(self) -> list[Inbound]:
-        """Everything waiting in the inbox now, without blocking."""
+        """Everything waiting in the inbox (or the channels) now, without blocking."""
         out: list[Inbound] = []
+        if self.poll:
+            while not self.inbox.empty():  # left there by next()
+                out.append(self.inbox.get_nowait())
+            delete = zenoh.SampleKind.DELETE
+            for topic, sub, token in self._channels:
+                recv = sub.try_recv
+                while (s := recv()) is not None:
+                    out.append(Inbound(topic, str(s.key_expr), b"", s.kind != delete) if token
+                               else Inbound(topic, str(s.key_expr), s.payload.to_bytes()))
+            if len(out) > self.max_backlog:
+                self.max_backlog = len(out)
+            return out
         get = self.inbox.get_nowait
         while True:
             try:
                 out.append(get())
             except queue.Empty:
                 return out
+
+    def _next_polled(self, timeout: float) -> Inbound | None:
+        """:meth:`next` over channels: drain into the inbox, wait in short steps."""
+        deadline = Deadline(timeout)
+        while True:
+            for item in self.drain():
+                self.inbox.put(item)
+            try:
+                return self.inbox.get_nowait()
+            except queue.Empty:
+                if deadline.expired():
+                    return None
+                time.sleep(min(POLL_STEP_S, deadline.left()))
 
 
 class Deadline:
