@@ -1,14 +1,22 @@
-"""The real multi-process runtime in lockstep: speed, cost per process kind, and where a tick goes.
+"""The real multi-process runtime in lockstep against its compute floor, side by side.
 
-For each team size N it runs a full mission (world, supervisor, agents as OS processes,
-sensors and filter as the paper's, clear weather) and prints the real-time factor (sim
-seconds per wall second of the tick loop), wall ms per tick, CPU ms per tick (counted from
-each process's first tick, so start-up is left out) and peak RSS per process kind, and
-the split of a tick's wall time: the world's own phases (sense, step, publish), the
-agents' mind (mean per agent, and for the slowest host), the supervisor's referee, and the
-rest of the barrier wait (transport and scheduling).
+For each team size N and each deployment it runs a full mission (world, supervisor, agents
+as OS processes, sensors and filter as the paper's, clear weather) and prints the real-time
+factor (sim seconds per wall second of the tick loop), wall ms per tick, CPU ms per tick
+(counted from each process's first tick, so start-up is left out) and peak RSS per process
+kind, and the split of a tick's wall time: the world's own phases (sense, step, publish),
+the agents' mind (mean per agent, and for the slowest host), the supervisor's referee, and
+the rest of the barrier wait (transport and scheduling).
 
-Usage: python benchmarks/bench_runtime.py [--robots 1,5,20,50,100] [--per-process 1]
+It also runs the compute floor (``rant.testing.floor``: the same world, minds and referee
+on the same seed, in one thread, no transport) once per N, and prints the floor's ms per
+tick and real-time factor and the overhead ratio, runtime ms per tick / floor ms per tick.
+
+A deployment is ``processes:K`` (one agent process per K robots, ``run.agents_per_process
+= K``) or the name of a ``run.deployment`` (for example ``one-process``).
+
+Usage: python benchmarks/bench_runtime.py [--robots 1,5,20,50,100]
+       [--deployments processes:1,processes:5] [--per-process K]
        [--seconds 1:60,5:60,20:30,50:20,100:10] [--json FILE]
 """
 
@@ -16,9 +24,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import platform
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +37,21 @@ from rant.core.config import load_config
 from rant.launch.launcher import resolve
 
 DEFAULT_SECONDS = {1: 60.0, 5: 60.0, 20: 30.0, 50: 20.0, 100: 10.0}
+DEFAULT_DEPLOYMENTS = "processes:1,processes:5"
+
+
+def deployment_overrides(name: str) -> list[str]:
+    """Config overrides of one deployment: ``processes:K`` or a ``run.deployment`` name."""
+    kind, _, per = name.partition(":")
+    if kind == "processes":  # today's only deployment; no run.deployment key yet
+        return [f"run.agents_per_process={int(per or 1)}"]
+    return [f'run.deployment="{name}"']
+
+
+def mission_overrides(robots: int, seconds: float, seed: int) -> list[str]:
+    """The benchmark's mission, whatever the deployment: never stops early on the hotspots."""
+    return [f"run.robots={robots}", f"run.duration_s={seconds}", f"run.seed={seed}",
+            "supervisor.hotspots_to_stop=1000", "clock.startup_timeout_s=600"]
 
 
 def _proc(out: Path) -> dict[str, list[dict[str, Any]]]:
@@ -37,18 +62,17 @@ def _proc(out: Path) -> dict[str, list[dict[str, Any]]]:
     return kinds
 
 
-def run(robots: int, seconds: float, per_process: int, seed: int) -> dict[str, Any]:
+def run(robots: int, seconds: float, deployment: str, seed: int) -> dict[str, Any]:
     """One mission; returns the figures of one table row."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = resolve(load_config(overrides=[
-            f"run.robots={robots}", f"run.duration_s={seconds}", f"run.seed={seed}",
-            f'run.out="{tmp}"', f"run.agents_per_process={per_process}",
-            # Benchmarks measure the tick loop: never stop early on the hotspots.
-            "supervisor.hotspots_to_stop=1000", "clock.startup_timeout_s=600"]))
+            *mission_overrides(robots, seconds, seed), f'run.out="{tmp}"',
+            *deployment_overrides(deployment)]))
         t0 = time.monotonic()
         res = run_mission(cfg, quiet=True)
         wall_total = time.monotonic() - t0
         kinds = _proc(Path(tmp))
+    per_process = cfg.run.agents_per_process
     world = kinds["world"][0]
     ticks = world["ticks"]
     loop = world["loop_wall_s"]
@@ -75,7 +99,8 @@ def run(robots: int, seconds: float, per_process: int, seed: int) -> dict[str, A
         return max(r["resources"]["peak_rss_mib"] for r in kinds[kind])
 
     return {
-        "robots": robots, "agents_per_process": per_process, "agent_processes": hosts,
+        "robots": robots, "deployment": deployment, "agents_per_process": per_process,
+        "agent_processes": hosts,
         "ticks": ticks, "sim_s": res["sim_time_s"], "wall_total_s": wall_total,
         "rtf": res["sim_time_s"] / loop, "ms_per_tick": wall_ms,
         "cpu_ms_per_tick": {"world": cpu("world"), "supervisor": cpu("supervisor"),
@@ -88,7 +113,30 @@ def run(robots: int, seconds: float, per_process: int, seed: int) -> dict[str, A
                      "world_publish": timing["publish"], "barrier_wait": timing["barrier"],
                      "agent_mind_mean": mind_ms, "agent_mind_per_host": host_mind_ms,
                      "supervisor_referee": judge_ms},
+        "results": {"hotspots_found": res["hotspots_found"],
+                    "samples": (res.get("metrics") or {}).get("samples")},
     }
+
+
+def _floor(robots: int, seconds: float, seed: int) -> dict[str, Any]:
+    from rant.testing.floor import run_floor  # imports the world (numba): not in the parent
+
+    f = run_floor(load_config(overrides=mission_overrides(robots, seconds, seed)))
+    return {"robots": robots, "ticks": f.ticks, "ms_per_tick": f.ms_per_tick, "rtf": f.rtf,
+            "split_ms": f.split_ms(), "hotspots_found": f.hotspots_found,
+            "samples": f.samples}
+
+
+def floor(robots: int, seconds: float, seed: int) -> dict[str, Any]:
+    """The compute floor of the same mission (``rant.testing.floor``), in a fresh process.
+
+    Not in this one: a child's peak RSS counts the parent it was forked from (Linux keeps
+    the high-water mark across exec), so a world and minds built here would inflate every
+    process's RSS of the missions that follow.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        return pool.submit(_floor, robots, seconds, seed).result()
 
 
 def main() -> None:
@@ -96,7 +144,11 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--robots", default="1,5,20,50,100")
-    p.add_argument("--per-process", type=int, default=1, help="run.agents_per_process")
+    p.add_argument("--deployments", default=DEFAULT_DEPLOYMENTS,
+                   help="comma-separated: processes:K (run.agents_per_process=K) or a "
+                        "run.deployment name")
+    p.add_argument("--per-process", type=int, default=None,
+                   help="run.agents_per_process: short for --deployments processes:K")
     p.add_argument("--seconds", default="", help="N:sim_seconds,... (defaults per N)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--json", default=None)
@@ -105,22 +157,31 @@ def main() -> None:
     for item in filter(None, a.seconds.split(",")):
         n, s = item.split(":")
         secs[int(n)] = float(s)
+    deployments = ([f"processes:{a.per_process}"] if a.per_process is not None
+                   else [d for d in a.deployments.split(",") if d])
     rows = []
     print(f"# {platform.node()} {platform.machine()} python {platform.python_version()}, "
-          f"{time.strftime('%Y-%m-%d')}, agents_per_process={a.per_process}")
-    print(f"{'N':>4} {'RTF':>6} {'ms/tick':>8} | CPU ms/tick {'world':>6} {'sup':>6} "
-          f"{'agent':>6} {'all':>7} | RSS MiB {'world':>5} {'agent':>5} | split ms: sense "
-          f"step  pub  wait mind/agent mind/host referee")
+          f"{time.strftime('%Y-%m-%d')}, deployments {', '.join(deployments)}")
+    print(f"{'N':>4} {'deployment':<13} {'RTF':>6} {'ms/tick':>8} | floor {'ms/tick':>7} "
+          f"{'RTF':>6} {'overhead':>8} | floor ms world  minds referee mind/robot us | "
+          f"CPU ms/tick {'all':>7} | RSS MiB {'world':>5} {'agent':>5} | run ms: wait "
+          f"mind/agent mind/host")
     for n in (int(x) for x in a.robots.split(",")):
-        r = run(n, secs.get(n, 10.0), a.per_process, a.seed)
-        rows.append(r)
-        c, m, s = r["cpu_ms_per_tick"], r["peak_rss_mib"], r["split_ms"]
-        print(f"{n:>4} {r['rtf']:>6.1f} {r['ms_per_tick']:>8.2f} | {'':11} {c['world']:>6.2f} "
-              f"{c['supervisor']:>6.2f} {c['agent_host']:>6.2f} {c['all']:>7.2f} | "
-              f"{'':7} {m['world']:>5.0f} {m['agent']:>5.0f} | {'':9}{s['world_sense']:>5.2f} "
-              f"{s['world_step']:>5.2f} {s['world_publish']:>4.2f} {s['barrier_wait']:>5.2f} "
-              f"{s['agent_mind_mean']:>10.3f} {s['agent_mind_per_host']:>9.3f} "
-              f"{s['supervisor_referee']:>7.3f}", flush=True)
+        fl = floor(n, secs.get(n, 10.0), a.seed)
+        fs = fl["split_ms"]
+        for dep in deployments:
+            r = run(n, secs.get(n, 10.0), dep, a.seed)
+            r["floor"] = fl
+            r["overhead"] = r["ms_per_tick"] / fl["ms_per_tick"]
+            rows.append(r)
+            c, m, s = r["cpu_ms_per_tick"], r["peak_rss_mib"], r["split_ms"]
+            print(f"{n:>4} {dep:<13} {r['rtf']:>6.1f} {r['ms_per_tick']:>8.2f} | "
+                  f"{'':5} {fl['ms_per_tick']:>7.3f} {fl['rtf']:>6.1f} {r['overhead']:>7.1f}x | "
+                  f"{'':8} {fs['world']:>5.3f} {fs['minds']:>6.3f} {fs['referee']:>7.3f} "
+                  f"{fs['mind_per_robot_us']:>13.1f} | {'':11} {c['all']:>7.2f} | "
+                  f"{'':7} {m['world']:>5.0f} {m['agent']:>5.0f} | {'':7}"
+                  f"{s['barrier_wait']:>5.2f} {s['agent_mind_mean']:>10.3f} "
+                  f"{s['agent_mind_per_host']:>9.3f}", flush=True)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
 
