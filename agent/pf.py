@@ -6,10 +6,17 @@ odometry (predict), GPS fixes and compass headings (update), estimates by weight
 (circular for heading) and resamples systematically when ``N_eff < alpha N``. Every
 random draw comes from the generator handed to it; weights are kept in log space so
 they never underflow, and a fix that no particle can explain re-initialises the cloud.
+
+At 150 particles a tick's cost is the number of numpy calls (0.3-2 us each here), not the
+arithmetic, so each step works in place on preallocated rows, stacks x and y where they
+get the same operations, and N_eff is computed once per set of weights. Every operation is
+the one the plain expressions in the docstrings do, in the same order, so the results are
+bit for bit those of the plain version (``tests/test_pf.py`` keeps it as a reference).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,10 +25,19 @@ from numpy.typing import NDArray
 from agent.resample import systematic_resample
 from rant.core.config import PFSection
 
+TWO_PI = 2.0 * np.pi
+
 
 def wrap_angle(a: NDArray[np.float64] | float) -> NDArray[np.float64] | float:
     """Angle(s) wrapped into [-pi, pi), so differences of headings compare correctly."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _wrap_into(a: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+    """``out[:] = wrap_angle(a)`` with no temporaries (``a`` is overwritten)."""
+    a += np.pi
+    np.remainder(a, TWO_PI, out=a)
+    np.subtract(a, np.pi, out=out)
 
 
 @dataclass(frozen=True)
@@ -43,6 +59,9 @@ class ParticleFilter:
         self.state = np.zeros((3, self.n))  # rows x, y, theta: contiguous for speed
         self.log_w = np.full(self.n, -np.log(self.n))
         self._w = np.full(self.n, 1.0 / self.n)
+        self._neff: float | None = None  # N_eff of _w, computed when first asked
+        self._row = np.empty(self.n)  # scratch: a heading row
+        self._pair = np.empty((2, self.n))  # scratch: sin and cos rows
         self.initialised = False
         self.resamples = 0
         self.reinits = 0
@@ -59,6 +78,7 @@ class ParticleFilter:
     def _uniform(self) -> None:
         self.log_w[:] = -np.log(self.n)
         self._w[:] = 1.0 / self.n
+        self._neff = None
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -84,6 +104,9 @@ class ParticleFilter:
         """Motion model: theta' = theta + dtheta + N, then move ``d`` along theta' plus N.
 
         Noise grows with |d| and |dtheta| (slip, unmodelled dynamics), scaled by weather.
+        As ``theta = st[2] + dtheta + sigma_t * noise[0]``,
+        ``st[0] += d * sin(theta) + sigma_d * noise[1]``, ``st[1]`` likewise with cos, and
+        ``st[2] = wrap_angle(theta)``.
         """
         p = self.p
         ad, adt = abs(d), abs(dtheta)
@@ -91,40 +114,66 @@ class ParticleFilter:
                                   + p.motion_floor_theta_rad)
         sigma_d = noise_factor * (p.motion_k_d * ad + p.motion_floor_xy_m)
         noise = self.rng.standard_normal((3, self.n))
-        st = self.state
-        theta = st[2] + dtheta + sigma_t * noise[0]
-        st[0] += d * np.sin(theta) + sigma_d * noise[1]
-        st[1] += d * np.cos(theta) + sigma_d * noise[2]
-        st[2] = wrap_angle(theta)
+        st, theta, sc = self.state, self._row, self._pair
+        np.add(st[2], dtheta, out=theta)
+        noise[0] *= sigma_t
+        theta += noise[0]
+        np.sin(theta, out=sc[0])
+        np.cos(theta, out=sc[1])
+        sc *= d
+        xy_noise = noise[1:]
+        xy_noise *= sigma_d
+        sc += xy_noise
+        st[:2] += sc
+        _wrap_into(theta, st[2])
 
     # ------------------------------------------------------------------ update
 
     def update(self, gps: tuple[float, float] | None, heading: float | None) -> None:
-        """Multiply weights by the GPS and heading likelihoods that are present this tick."""
+        """Multiply weights by the GPS and heading likelihoods that are present this tick.
+
+        As ``log_w -= 0.5 * d2`` with ``d2 = (dx * dx + dy * dy) / (sigma * sigma)`` and
+        ``log_w -= 0.5 * e * e`` with ``e = wrap_angle(st[2] - heading) / sigma``.
+        """
         p = self.p
         if gps is not None:
             dx = self.state[0] - gps[0]
             dy = self.state[1] - gps[1]
-            d2 = (dx * dx + dy * dy) / (p.gps_sigma_m * p.gps_sigma_m)
-            if float(np.min(d2)) > p.reinit_gate_sigma ** 2:
-                self._reinit_position(gps)
-                d2 = np.zeros(self.n)
-            self.log_w -= 0.5 * d2
+            dx *= dx
+            dy *= dy
+            dx += dy
+            dx /= p.gps_sigma_m * p.gps_sigma_m
+            if float(dx.min()) > p.reinit_gate_sigma ** 2:
+                self._reinit_position(gps)  # d2 = 0: the likelihood is then flat
+            else:
+                dx *= 0.5
+                self.log_w -= dx
         if heading is not None:
-            e = wrap_angle(self.state[2] - heading) / p.heading_sigma_rad
-            self.log_w -= 0.5 * e * e
+            e, half = self._row, self._pair[0]
+            np.subtract(self.state[2], heading, out=e)
+            _wrap_into(e, e)
+            e /= p.heading_sigma_rad
+            np.multiply(e, 0.5, out=half)
+            half *= e
+            self.log_w -= half
         self._normalise(gps)
 
     def _normalise(self, gps: tuple[float, float] | None) -> None:
-        """Renormalise log weights; on NaN or collapse fall back to GPS or uniform weights."""
-        top = float(np.max(self.log_w))  # NaN if any weight is NaN
-        if not np.isfinite(top) or not np.isfinite(self.state.sum()):
+        """Renormalise log weights; on NaN or collapse fall back to GPS or uniform weights.
+
+        As ``w = exp(log_w - top)``, ``log_w -= top + log(sum w)``, ``w = w / sum w``.
+        """
+        top = float(self.log_w.max())  # NaN if any weight is NaN
+        if not math.isfinite(top) or not math.isfinite(float(self.state.sum())):
             self._recover(gps)
             return
-        w = np.exp(self.log_w - top)
+        w = self._w
+        np.subtract(self.log_w, top, out=w)
+        np.exp(w, out=w)
         total = float(w.sum())
         self.log_w -= top + np.log(total)
-        self._w = w / total
+        w /= total
+        self._neff = None
 
     def _recover(self, gps: tuple[float, float] | None) -> None:
         """Weights or particles became unusable: restart from GPS, else from the cloud mean."""
@@ -149,8 +198,10 @@ class ParticleFilter:
 
     def neff(self) -> float:
         """Effective particle count 1 / sum w^2, between 1 and N."""
-        w = self.weights
-        return float(1.0 / np.sum(w * w))
+        if self._neff is None:
+            w = self._w
+            self._neff = float(1.0 / (w * w).sum())
+        return self._neff
 
     def maybe_resample(self) -> bool:
         """Systematic resampling when N_eff < alpha N; True if it resampled."""
@@ -166,11 +217,13 @@ class ParticleFilter:
 
     def estimate(self) -> Pose:
         """Weighted mean position and circular weighted mean heading."""
-        w, st = self._w, self.state
-        x = float(w @ st[0])
-        y = float(w @ st[1])
-        s = float(w @ np.sin(st[2]))
-        c = float(w @ np.cos(st[2]))
+        w, st, sc = self._w, self.state, self._pair
+        x = float(np.dot(w, st[0]))  # np.dot and @ are the same BLAS dot
+        y = float(np.dot(w, st[1]))
+        np.sin(st[2], out=sc[0])
+        np.cos(st[2], out=sc[1])
+        s = float(np.dot(w, sc[0]))
+        c = float(np.dot(w, sc[1]))
         return Pose(x, y, float(np.arctan2(s, c)))
 
     def step(self, d: float, dtheta: float, gps: tuple[float, float] | None,

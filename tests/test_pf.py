@@ -119,3 +119,89 @@ def test_closed_loop_rain_stays_accurate(cfg: Config) -> None:
     assert np.isfinite(run.err[1:]).all()
     assert run.mae < 0.05
     assert run.max < 0.3
+
+
+class PlainPF:
+    """The filter's arithmetic written plainly (the expressions of agent/pf.py's docstrings,
+    as the filter was before its in-place rewrite): the reference the real one must equal
+    bit for bit. Same generator, same draws, same order."""
+
+    def __init__(self, params, rng: np.random.Generator) -> None:
+        self.p, self.rng, self.n = params, rng, params.particles
+        self.state = np.zeros((3, self.n))
+        self.log_w = np.full(self.n, -np.log(self.n))
+        self.w = np.full(self.n, 1.0 / self.n)
+
+    @staticmethod
+    def wrap(a):
+        return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+    def initialise(self, gps, heading) -> None:
+        p = self.p
+        self.state[0] = gps[0] + self.rng.normal(0.0, p.init_sigma_xy_m, self.n)
+        self.state[1] = gps[1] + self.rng.normal(0.0, p.init_sigma_xy_m, self.n)
+        self.state[2] = self.wrap(heading + self.rng.normal(0.0, p.init_sigma_theta_rad, self.n))
+        self.log_w[:], self.w[:] = -np.log(self.n), 1.0 / self.n
+
+    def step(self, d, dtheta, gps, heading, f):
+        p, st = self.p, self.state
+        ad, adt = abs(d), abs(dtheta)
+        sigma_t = f * (p.motion_k_theta * adt + p.motion_k_theta_per_m * ad
+                       + p.motion_floor_theta_rad)
+        sigma_d = f * (p.motion_k_d * ad + p.motion_floor_xy_m)
+        noise = self.rng.standard_normal((3, self.n))
+        theta = st[2] + dtheta + sigma_t * noise[0]
+        st[0] += d * np.sin(theta) + sigma_d * noise[1]
+        st[1] += d * np.cos(theta) + sigma_d * noise[2]
+        st[2] = self.wrap(theta)
+        if gps is not None:
+            d2 = ((st[0] - gps[0]) ** 2 + (st[1] - gps[1]) ** 2) / (p.gps_sigma_m * p.gps_sigma_m)
+            if float(np.min(d2)) > p.reinit_gate_sigma ** 2:
+                st[0] = gps[0] + self.rng.normal(0.0, p.init_sigma_xy_m, self.n)
+                st[1] = gps[1] + self.rng.normal(0.0, p.init_sigma_xy_m, self.n)
+                self.log_w[:], self.w[:] = -np.log(self.n), 1.0 / self.n
+                d2 = np.zeros(self.n)
+            self.log_w -= 0.5 * d2
+        if heading is not None:
+            e = self.wrap(st[2] - heading) / p.heading_sigma_rad
+            self.log_w -= 0.5 * e * e
+        top = float(np.max(self.log_w))
+        w = np.exp(self.log_w - top)
+        total = float(w.sum())
+        self.log_w -= top + np.log(total)
+        self.w = w / total
+        if float(1.0 / np.sum(self.w * self.w)) < p.alpha * self.n:
+            from agent.resample import systematic_resample
+
+            self.state = st = st[:, systematic_resample(self.w, self.rng)]
+            self.log_w[:], self.w[:] = -np.log(self.n), 1.0 / self.n
+        x, y = float(self.w @ st[0]), float(self.w @ st[1])
+        s, c = float(self.w @ np.sin(st[2])), float(self.w @ np.cos(st[2]))
+        return x, y, float(np.arctan2(s, c))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_filter_equals_its_plain_arithmetic_bit_for_bit(cfg: Config, seed: int) -> None:
+    """Predict, GPS and heading updates, normalisation, resampling, a kidnap's re-seeding and
+    the estimate give exactly the plain expressions' bits, tick after tick."""
+    inputs = np.random.default_rng(100 + seed)
+    pf = ParticleFilter(cfg.agent.pf, np.random.default_rng(seed))
+    ref = PlainPF(cfg.agent.pf, np.random.default_rng(seed))
+    pf.initialise((1.0, -2.0), 0.4)
+    ref.initialise((1.0, -2.0), 0.4)
+    x, y, th = 1.0, -2.0, 0.4
+    factor = (1.0, 1.6)[seed % 2]
+    for k in range(400):
+        d, dth = inputs.normal(0.0096, 0.004), inputs.normal(0.0, 0.05)
+        th = (th + dth + math.pi) % (2 * math.pi) - math.pi
+        x, y = x + d * math.sin(th), y + d * math.cos(th)
+        gps = (x + inputs.normal(0, 0.02), y + inputs.normal(0, 0.02)) if k % 8 == 0 else None
+        if k == 200:
+            gps = (x + 1.5, y - 1.0)  # a false fix no particle explains
+        heading = th + inputs.normal(0.0, 0.05) if k % 5 else None
+        est = pf.step(d, dth, gps, heading, factor)
+        assert (est.x, est.y, est.theta) == ref.step(d, dth, gps, heading, factor)
+        np.testing.assert_array_equal(pf.state, ref.state)
+        np.testing.assert_array_equal(pf.log_w, ref.log_w)
+        np.testing.assert_array_equal(pf.weights, ref.w)
+    assert pf.resamples > 10 and pf.reinits == 2  # the false fix, then the next true one
