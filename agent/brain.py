@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from math import isfinite
 from pathlib import Path
 from typing import Union
 
@@ -17,8 +18,8 @@ import numpy as np
 from agent.belief import BeliefGrid
 from agent.fsm import Command, Fsm, Sample, Weather
 from agent.ir import arc_index, ir_arcs, layout_bearings
-from agent.localisation import make_localiser, wheel_motion
-from agent.pf import Pose, wrap_angle
+from agent.localisation import DeadReckoning, make_localiser, wheel_motion
+from agent.pf import Pose
 from rant.core.config import Config
 from rant.core.messages import (
     Block,
@@ -66,17 +67,22 @@ class Brain:
         self.weather = Weather(w.speed_factor, w.gradient_gain)
         self.sample_period_s = w.sample_period_s
         self.noise_factor = w.motion_noise_factor
+        self._env: EnvState | None = None  # the EnvState adopted last
         self.stopped = False
         self.seq = 0
         self.pending: dict[int, int] = {}  # request seq -> tick sent
         self.next_sample_tick = 0
         self.telemetry_every = max(1, round(a.telemetry_period_s / self.dt))
         self.timeout_ticks = max(1, round(a.response_timeout_s / self.dt))
-        self.odo = Pose(0.0, 0.0, 0.0)  # dead-reckoned pose: wedge detection without estimate
+        # Dead reckoning from the origin: wedge detection when there is no estimate.
+        self.odo = DeadReckoning(Pose(0.0, 0.0, 0.0))
         self.pose: Pose | None = None
         self.wheels = (0.0, 0.0)
+        self.wheel_radius_m = rb.wheel_radius_m
+        self.track_m = rb.track_m
         self.max_wheel = rb.max_speed_mps / rb.wheel_radius_m
         self.max_dw = rb.max_wheel_accel_radps2 * self.dt
+        self.ir_max_value = cfg.world.sensors.ir_max_value
         self.samples_used = 0
         self.responses_late = 0
         self.trajectory: list[tuple[int, float, float, float]] = []
@@ -92,15 +98,18 @@ class Brain:
 
     def _apply_env(self, env: EnvState | None) -> None:
         """Adopt the weather the supervisor published (speed, sampling, gains, noise)."""
-        if env is None:
-            return
+        if env is None or env is self._env:
+            return  # the agent loop hands the same EnvState every tick until a new one
+        self._env = env
         self.weather = Weather(env.speed_factor, env.gradient_gain)
         self.sample_period_s = env.sample_period_s
         self.noise_factor = env.motion_noise_factor
 
     def _radio(self, tick: int, radio_in: list[RadioIn]) -> list[Sample]:
         """Handle STOP_ALL and BLOCK; return the answered samples we still wait for."""
-        samples = []
+        samples: list[Sample] = []
+        if not radio_in and not self.pending:
+            return samples
         for m in radio_in:
             if isinstance(m, StopAll):
                 self.stopped = True
@@ -124,9 +133,9 @@ class Brain:
 
     def _wheels(self, cmd: Command) -> tuple[float, float]:
         """(v, w) to wheel angular speeds, saturated at top speed, acceleration limited."""
-        rb = self.cfg.world.robot
-        half = 0.5 * cmd.w * rb.track_m
-        left, right = (cmd.v + half) / rb.wheel_radius_m, (cmd.v - half) / rb.wheel_radius_m
+        half = 0.5 * cmd.w * self.track_m
+        r = self.wheel_radius_m
+        left, right = (cmd.v + half) / r, (cmd.v - half) / r
         top = self.max_wheel * self.weather.speed_factor
         big = max(abs(left), abs(right))
         if big > top:
@@ -148,20 +157,18 @@ class Brain:
         if self.stopped:
             self.wheels = (0.0, 0.0)
             return BrainOutput(0.0, 0.0, [], "IDLE")
-        pose = self.localiser.update(sensors, self.noise_factor)
-        if pose is not None and not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+        motion = wheel_motion(sensors.enc_l, sensors.enc_r, self.wheel_radius_m, self.track_m)
+        pose = self.localiser.update(sensors, self.noise_factor, motion)
+        if pose is not None and not (isfinite(pose.x) and isfinite(pose.y)
+                                     and isfinite(pose.theta)):
             pose = None
         self.pose = pose
-        d, dtheta = wheel_motion(sensors.enc_l, sensors.enc_r, self.cfg.world.robot.wheel_radius_m,
-                                 self.cfg.world.robot.track_m)
-        th = float(wrap_angle(self.odo.theta + dtheta))
-        self.odo = Pose(self.odo.x + d * math.sin(th), self.odo.y + d * math.cos(th), th)
+        odo = self.odo.advance(*motion)
         if pose is not None and self.belief.origin is None:
             self.belief.anchor(pose.x, pose.y)
-        ir = ir_arcs(sensors.ir, self.cfg.world.sensors.ir_max_value,
-                     self.arcs)
+        ir = ir_arcs(sensors.ir, self.ir_max_value, self.arcs)
         cmd = self.fsm.step(t, pose, ir, samples, self.weather,
-                            moved_pose=pose if pose is not None else self.odo)
+                            moved_pose=pose if pose is not None else odo)
         out: list[RadioOut] = []
         if cmd.bullseye is not None:
             out.append(Bullseye(robot=self.robot, tick=tick, seq=self._next_seq(),

@@ -8,12 +8,24 @@ within ``front_arc_rad`` of forward, left and right sides beyond that up to
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from operator import itemgetter
 
 import numpy as np
 from numpy.typing import NDArray
 
 from agent.fsm import IrArcs
+
+Picker = Callable[[Sequence[float]], tuple[float, ...]]
+
+
+def _picker(idx: list[int]) -> Picker:
+    """The readings of sensors ``idx`` as a tuple, in one C call (``itemgetter``)."""
+    if len(idx) == 1:
+        only = idx[0]
+        return lambda v: (v[only],)
+    return itemgetter(*idx) if idx else (lambda v: ())
 
 
 @dataclass(frozen=True)
@@ -24,6 +36,11 @@ class ArcIndex:
     front_right: list[int]
     left: list[int]
     right: list[int]
+    pickers: tuple[Picker, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        arcs = (self.front_left, self.front_right, self.left, self.right)
+        object.__setattr__(self, "pickers", tuple(_picker(a) for a in arcs))
 
 
 def arc_index(bearings: NDArray[np.float64], front_arc_rad: float,
@@ -40,16 +57,19 @@ def arc_index(bearings: NDArray[np.float64], front_arc_rad: float,
                     pick(side & (b < 0)))
 
 
-def _arc(v: list[float], idx: list[int]) -> float:
-    return max(v[i] for i in idx) if idx else 0.0
-
-
-def ir_arcs(readings: list[float] | NDArray[np.float64], max_value: float,
+def ir_arcs(readings: Sequence[float] | NDArray[np.float64], max_value: float,
             index: ArcIndex) -> IrArcs:
-    """Strongest normalised reading (0 nothing .. 1 contact) in each arc."""
-    v = [min(1.0, float(r) / max_value) for r in readings]  # validated >= 0 on receipt
-    return IrArcs(_arc(v, index.front_left), _arc(v, index.front_right),
-                  _arc(v, index.left), _arc(v, index.right))
+    """Strongest normalised reading (0 nothing .. 1 contact) in each arc.
+
+    The strongest raw reading is normalised: ``min(1, r / max_value)`` never decreases
+    with ``r``, so that is bit for bit the strongest of the normalised readings, with one
+    division per arc instead of one per sensor. Readings are validated >= 0 on receipt.
+    """
+    arcs = []
+    for pick in index.pickers:
+        vals = pick(readings)
+        arcs.append(min(1.0, float(max(vals)) / max_value) if vals else 0.0)
+    return IrArcs(*arcs)
 
 
 def layout_bearings(sensors_cfg: object) -> NDArray[np.float64]:

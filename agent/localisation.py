@@ -4,9 +4,13 @@
 the robot never asks for samples); ``odometry`` dead-reckons from the first GPS fix and
 compass heading; ``gps`` holds the last raw fix with the raw compass heading; ``truth`` is
 an oracle for upper bounds, the only mode in which the world sends the true pose.
+:class:`DeadReckoning` is the one integration of the encoders: ``odometry`` mode and the
+brain's wedge detection (which needs a pose even when the mode gives none) both use it.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -26,6 +30,25 @@ def wheel_motion(enc_l: float, enc_r: float, wheel_radius_m: float,
     return 0.5 * (dl + dr), (dl - dr) / track_m
 
 
+class DeadReckoning:
+    """The paper's motion model without noise or corrections, from a starting pose.
+
+    ``theta' = wrap(theta + dtheta)``, ``x' = x + d sin theta'``, ``y' = y + d cos theta'``,
+    in Python floats (numpy's float64 sin and cos give the same bits here; Python floats
+    also keep numpy scalars out of the messages built from the pose).
+    """
+
+    def __init__(self, pose: Pose) -> None:
+        self.pose = pose
+
+    def advance(self, d: float, dtheta: float) -> Pose:
+        """Move by ``d`` (m) after turning by ``dtheta`` (rad); the new pose."""
+        p = self.pose
+        theta = float(wrap_angle(p.theta + dtheta))
+        self.pose = Pose(p.x + d * math.sin(theta), p.y + d * math.cos(theta), theta)
+        return self.pose
+
+
 class Localiser:
     """Base: turns each tick's sensors into a pose estimate, or None when there is none."""
 
@@ -35,8 +58,12 @@ class Localiser:
         self.wheel_radius_m = cfg.world.robot.wheel_radius_m
         self.track_m = cfg.world.robot.track_m
 
-    def update(self, s: Sensors, noise_factor: float = 1.0) -> Pose | None:
-        """Estimate after this tick's sensors (None: no estimate)."""
+    def update(self, s: Sensors, noise_factor: float = 1.0,
+               motion: tuple[float, float] | None = None) -> Pose | None:
+        """Estimate after this tick's sensors (None: no estimate).
+
+        ``motion``: this tick's ``wheel_motion`` if the caller has it already.
+        """
         return None
 
     def neff(self) -> float:
@@ -47,7 +74,9 @@ class Localiser:
         """Up to ``k`` particle positions, flat [x0, y0, x1, y1, ...] (empty without a PF)."""
         return []
 
-    def _motion(self, s: Sensors) -> tuple[float, float]:
+    def _motion(self, s: Sensors, motion: tuple[float, float] | None) -> tuple[float, float]:
+        if motion is not None:
+            return motion
         return wheel_motion(s.enc_l, s.enc_r, self.wheel_radius_m, self.track_m)
 
 
@@ -64,7 +93,8 @@ class PFLocaliser(Localiser):
         super().__init__(cfg)
         self.pf = ParticleFilter(cfg.agent.pf, rng)
 
-    def update(self, s: Sensors, noise_factor: float = 1.0) -> Pose | None:
+    def update(self, s: Sensors, noise_factor: float = 1.0,
+               motion: tuple[float, float] | None = None) -> Pose | None:
         """Initialise on the first fix, then predict-update-resample every tick."""
         gps = (s.gps[0], s.gps[1]) if s.gps is not None else None
         if not self.pf.initialised:
@@ -72,7 +102,7 @@ class PFLocaliser(Localiser):
                 return None
             self.pf.initialise(gps, s.compass)
             return self.pf.estimate()
-        d, dtheta = self._motion(s)
+        d, dtheta = self._motion(s, motion)
         return self.pf.step(d, dtheta, gps, s.compass, noise_factor)
 
     def neff(self) -> float:
@@ -95,18 +125,22 @@ class OdometryLocaliser(Localiser):
 
     def __init__(self, cfg: Config) -> None:
         super().__init__(cfg)
-        self.pose: Pose | None = None
+        self.reckoning: DeadReckoning | None = None
 
-    def update(self, s: Sensors, noise_factor: float = 1.0) -> Pose | None:
+    @property
+    def pose(self) -> Pose | None:
+        """The dead-reckoned pose (None before the first fix)."""
+        return self.reckoning.pose if self.reckoning is not None else None
+
+    def update(self, s: Sensors, noise_factor: float = 1.0,
+               motion: tuple[float, float] | None = None) -> Pose | None:
         """Integrate the paper's motion model without noise or corrections."""
-        if self.pose is None:
-            if s.gps is not None:
-                self.pose = Pose(s.gps[0], s.gps[1], s.compass)
-            return self.pose
-        d, dtheta = self._motion(s)
-        theta = float(wrap_angle(self.pose.theta + dtheta))
-        self.pose = Pose(self.pose.x + d * np.sin(theta), self.pose.y + d * np.cos(theta), theta)
-        return self.pose
+        if self.reckoning is None:
+            if s.gps is None:
+                return None
+            self.reckoning = DeadReckoning(Pose(s.gps[0], s.gps[1], s.compass))
+            return self.reckoning.pose
+        return self.reckoning.advance(*self._motion(s, motion))
 
 
 class GPSLocaliser(Localiser):
@@ -118,7 +152,8 @@ class GPSLocaliser(Localiser):
         super().__init__(cfg)
         self.xy: tuple[float, float] | None = None
 
-    def update(self, s: Sensors, noise_factor: float = 1.0) -> Pose | None:
+    def update(self, s: Sensors, noise_factor: float = 1.0,
+               motion: tuple[float, float] | None = None) -> Pose | None:
         """Last fix, this tick's compass."""
         if s.gps is not None:
             self.xy = (s.gps[0], s.gps[1])
@@ -132,7 +167,8 @@ class TruthLocaliser(Localiser):
 
     mode = "truth"
 
-    def update(self, s: Sensors, noise_factor: float = 1.0) -> Pose | None:
+    def update(self, s: Sensors, noise_factor: float = 1.0,
+               motion: tuple[float, float] | None = None) -> Pose | None:
         """The true pose of this tick, or None if the world did not send it."""
         if s.truth is None:
             return None

@@ -14,12 +14,15 @@ from rant.core.config import Config, load_config, with_overrides
 from rant.core.messages import (
     Block,
     Bullseye,
+    Codec,
     EnvState,
+    RadioUp,
     SampleRequest,
     SampleResponse,
     Sensors,
     StopAll,
     Telemetry,
+    encode,
 )
 from world.sim import WorldSim
 
@@ -100,6 +103,25 @@ def test_other_localisation_modes_give_estimates(cfg: Config, mode: str) -> None
     assert brain.pose is not None
     if mode == "truth":
         assert (brain.pose.x, brain.pose.y) == (0.1, 0.2)
+
+
+@pytest.mark.parametrize("mode", ["pf", "odometry", "gps", "truth"])
+def test_every_mode_sends_what_the_wire_accepts(cfg: Config, mode: str) -> None:
+    """Each mode's radio messages encode and decode back equal: plain floats, no numpy
+    scalars (odometry's numpy-built pose once made every agent of that mode die at its
+    first TELEMETRY)."""
+    brain = Brain(with_overrides(cfg, [f"run.localisation={mode}"]), 0, SEED)
+    codec = Codec(1)
+    sent = []
+    for t in range(40):
+        s = Sensors(tick=t, robot=0, enc_l=0.2, enc_r=0.1, compass=0.01 * t, ir=[0.0] * 16,
+                    n_down=0, gps=[0.0, 0.01 * t] if t % 8 == 0 else None,
+                    truth=[0.0, 0.01 * t, 0.01 * t] if mode == "truth" else None)
+        sent += brain.step(s, [], None).radio_out
+    assert any(isinstance(m, Telemetry) for m in sent)
+    for m in sent:
+        assert codec.decode(RadioUp, encode(m), 0) == m
+    assert codec.invalid == 0
 
 
 def test_lost_and_late_responses_never_block(cfg: Config) -> None:
