@@ -12,11 +12,16 @@ arithmetic, so each step works in place on preallocated rows, stacks x and y whe
 get the same operations, and N_eff is computed once per set of weights. Every operation is
 the one the plain expressions in the docstrings do, in the same order, so the results are
 bit for bit those of the plain version (``tests/test_pf.py`` keeps it as a reference).
+Where numba is loaded anyway (the world runs in the same process: the compute floor, a
+one-process deployment), a tick's elementwise work runs compiled (:mod:`agent.pfkernel`),
+again with the same bits: which path runs never changes a result.
 """
 
 from __future__ import annotations
 
 import math
+import sys
+import types
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,10 +54,53 @@ class Pose:
     theta: float
 
 
+_KERNEL: list[types.ModuleType | None] = []  # the compiled steps, once decided
+
+
+def compiled_steps() -> types.ModuleType | None:
+    """:mod:`agent.pfkernel` if numba is loaded in this process already and the compiled
+    steps give the numpy steps' bits on this machine (checked once), else None."""
+    if not _KERNEL:
+        if "numba" not in sys.modules:
+            return None  # never load numba for this: it costs an agent about 100 MB of RSS
+        from agent import pfkernel
+
+        _KERNEL.append(None if pfkernel.USING_SVML or not _agrees(pfkernel) else pfkernel)
+    return _KERNEL[0]
+
+
+def _agrees(kernel: types.ModuleType) -> bool:
+    """Both paths, default parameters, over 64 ticks that wrap headings, re-seed on a false
+    fix and resample."""
+    from rant.core.config import load_config
+
+    params = load_config().agent.pf
+    ref = ParticleFilter(params, np.random.default_rng(7), compiled=False)
+    fast = ParticleFilter(params, np.random.default_rng(7), compiled=False)
+    fast.kernel = kernel
+    inputs = np.random.default_rng(8)
+    for f in (ref, fast):
+        f.initialise((0.5, -0.5), 3.1)
+    for k in range(64):
+        d, dtheta = 0.01 * inputs.random(), 0.3 * inputs.standard_normal()
+        gps = (0.5 + 0.05 * inputs.standard_normal(), -0.5) if k % 4 == 0 else None
+        gps = (3.0, 3.0) if k == 40 else gps
+        heading = 3.1 + 0.2 * inputs.standard_normal() if k % 3 else None
+        a, b = ref.step(d, dtheta, gps, heading), fast.step(d, dtheta, gps, heading)
+        if a != b or not (np.array_equal(ref.state, fast.state)
+                          and np.array_equal(ref.log_w, fast.log_w)
+                          and np.array_equal(ref.weights, fast.weights)):
+            return False
+    return ref.resamples > 0 and ref.reinits > 0
+
+
 class ParticleFilter:
     """N weighted pose hypotheses; predict from odometry, update from GPS and compass."""
 
-    def __init__(self, params: PFSection, rng: np.random.Generator) -> None:
+    def __init__(self, params: PFSection, rng: np.random.Generator,
+                 compiled: bool | None = None) -> None:
+        """``compiled``: None uses the compiled steps where they are available
+        (:func:`compiled_steps`), False never, True requires them."""
         self.p = params
         self.rng = rng
         self.n = params.particles
@@ -65,6 +113,10 @@ class ParticleFilter:
         self.initialised = False
         self.resamples = 0
         self.reinits = 0
+        self.kernel = None if compiled is False else compiled_steps()
+        if compiled and self.kernel is None:
+            raise RuntimeError("compiled PF steps unavailable (numba not loaded, or not "
+                               "bit-identical to numpy here)")
 
     @property
     def particles(self) -> NDArray[np.float64]:
@@ -100,6 +152,14 @@ class ParticleFilter:
 
     # ------------------------------------------------------------------ predict
 
+    def _sigmas(self, d: float, dtheta: float, noise_factor: float) -> tuple[float, float]:
+        """Motion noise (heading rad, position m) of a move ``d`` after a turn ``dtheta``."""
+        p = self.p
+        ad, adt = abs(d), abs(dtheta)
+        sigma_t = noise_factor * (p.motion_k_theta * adt + p.motion_k_theta_per_m * ad
+                                  + p.motion_floor_theta_rad)
+        return sigma_t, noise_factor * (p.motion_k_d * ad + p.motion_floor_xy_m)
+
     def predict(self, d: float, dtheta: float, noise_factor: float = 1.0) -> None:
         """Motion model: theta' = theta + dtheta + N, then move ``d`` along theta' plus N.
 
@@ -108,11 +168,7 @@ class ParticleFilter:
         ``st[0] += d * sin(theta) + sigma_d * noise[1]``, ``st[1]`` likewise with cos, and
         ``st[2] = wrap_angle(theta)``.
         """
-        p = self.p
-        ad, adt = abs(d), abs(dtheta)
-        sigma_t = noise_factor * (p.motion_k_theta * adt + p.motion_k_theta_per_m * ad
-                                  + p.motion_floor_theta_rad)
-        sigma_d = noise_factor * (p.motion_k_d * ad + p.motion_floor_xy_m)
+        sigma_t, sigma_d = self._sigmas(d, dtheta, noise_factor)
         noise = self.rng.standard_normal((3, self.n))
         st, theta, sc = self.state, self._row, self._pair
         np.add(st[2], dtheta, out=theta)
@@ -205,23 +261,34 @@ class ParticleFilter:
 
     def maybe_resample(self) -> bool:
         """Systematic resampling when N_eff < alpha N; True if it resampled."""
+        return self._resample() is not None
+
+    def _resample(self) -> NDArray[np.intp] | None:
+        """The indices drawn if N_eff < alpha N (the cloud is resampled), else None."""
         if self.neff() >= self.p.alpha * self.n:
-            return False
+            return None
         idx = systematic_resample(self.weights, self.rng)
+        # Fancy indexing makes the cloud Fortran-ordered (rows strided), and the estimate's
+        # BLAS dots then sum x and y in the strided kernel's order: kept, as those are the bits.
         self.state = self.state[:, idx]
         self._uniform()
         self.resamples += 1
-        return True
+        return idx
 
     # ------------------------------------------------------------------ estimate
 
     def estimate(self) -> Pose:
         """Weighted mean position and circular weighted mean heading."""
-        w, st, sc = self._w, self.state, self._pair
+        sc = self._pair
+        np.sin(self.state[2], out=sc[0])
+        np.cos(self.state[2], out=sc[1])
+        return self._estimate(sc)
+
+    def _estimate(self, sc: NDArray[np.float64]) -> Pose:
+        """The estimate, with ``sc`` the sines and cosines of the headings."""
+        w, st = self._w, self.state
         x = float(np.dot(w, st[0]))  # np.dot and @ are the same BLAS dot
         y = float(np.dot(w, st[1]))
-        np.sin(st[2], out=sc[0])
-        np.cos(st[2], out=sc[1])
         s = float(np.dot(w, sc[0]))
         c = float(np.dot(w, sc[1]))
         return Pose(x, y, float(np.arctan2(s, c)))
@@ -229,7 +296,40 @@ class ParticleFilter:
     def step(self, d: float, dtheta: float, gps: tuple[float, float] | None,
              heading: float | None, noise_factor: float = 1.0) -> Pose:
         """One control cycle: predict, update, resample if needed; returns the estimate."""
+        if self.kernel is not None:
+            return self._step_compiled(d, dtheta, gps, heading, noise_factor)
         self.predict(d, dtheta, noise_factor)
         self.update(gps, heading)
         self.maybe_resample()
         return self.estimate()
+
+    def _step_compiled(self, d: float, dtheta: float, gps: tuple[float, float] | None,
+                       heading: float | None, noise_factor: float) -> Pose:
+        """:meth:`step` with the elementwise work compiled (same draws, same bits)."""
+        k, p, st = self.kernel, self.p, self.state
+        assert k is not None
+        sigma_t, sigma_d = self._sigmas(d, dtheta, noise_factor)
+        noise = self.rng.standard_normal((3, self.n))
+        gx, gy = (gps[0], gps[1]) if gps is not None else (0.0, 0.0)
+        low = k.predict(st, noise, d, dtheta, sigma_t, sigma_d, gps is not None, gx, gy,
+                        p.gps_sigma_m * p.gps_sigma_m, self._row)
+        use_gps = gps is not None
+        if use_gps and low > p.reinit_gate_sigma ** 2:
+            self._reinit_position(gps)  # type: ignore[arg-type]
+            use_gps = False
+        top = k.weigh(st, self.log_w, self._w, self._row, use_gps, heading is not None,
+                      0.0 if heading is None else heading, p.heading_sigma_rad)
+        if not math.isfinite(top):
+            self._recover(gps)
+            self.maybe_resample()
+            return self.estimate()
+        w = self._w
+        np.exp(w, out=w)
+        total = float(k.total(w))
+        self._neff = float(k.finish(self.log_w, w, top + np.log(total), total, st, self._pair))
+        idx = self._resample()
+        if idx is not None:
+            # The sines and cosines of the resampled cloud, kept in their C-ordered rows: BLAS
+            # sums a strided row in another order than a contiguous one.
+            self._pair[...] = self._pair[:, idx]
+        return self._estimate(self._pair)

@@ -205,3 +205,53 @@ def test_filter_equals_its_plain_arithmetic_bit_for_bit(cfg: Config, seed: int) 
         np.testing.assert_array_equal(pf.log_w, ref.log_w)
         np.testing.assert_array_equal(pf.weights, ref.w)
     assert pf.resamples > 10 and pf.reinits == 2  # the false fix, then the next true one
+
+
+def _drive(pf: ParticleFilter, inputs: np.random.Generator, ticks: int) -> list:
+    """Estimates, clouds and weights of ``ticks`` ticks of noisy motion, fixes every 8 ticks,
+    a false fix, a NaN weight and an infinite particle on the way."""
+    out = []
+    pf.initialise((0.2, 0.1), 3.0)  # facing about pi: headings wrap at once
+    for k in range(ticks):
+        d, dth = inputs.normal(0.0096, 0.004), inputs.normal(0.0, 0.1)
+        gps = (0.2 + inputs.normal(0, 0.05), 0.1 + 0.0096 * k) if k % 8 == 0 else None
+        gps = (2.0, -2.0) if k == 150 else gps
+        heading = 3.0 + inputs.normal(0.0, 0.3) if k % 7 else None
+        if k == 90:
+            pf.log_w[3] = np.nan
+        if k == 120:
+            pf.state[0, 5] = np.inf
+        est = pf.step(d, dth, gps, heading, (1.0, 1.6)[k % 2])
+        out.append(((est.x, est.y, est.theta), pf.state.copy(), pf.log_w.copy(), pf.neff()))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_steps_equal_the_numpy_steps(cfg: Config, seed: int) -> None:
+    """agent.pfkernel's loops give the numpy filter's bits, tick for tick, through resampling,
+    re-seeding, NaN recovery and headings wrapping round +-pi."""
+    import numba  # noqa: F401 - the compiled steps are offered only where numba is loaded
+
+    plain = ParticleFilter(cfg.agent.pf, np.random.default_rng(seed), compiled=False)
+    fast = ParticleFilter(cfg.agent.pf, np.random.default_rng(seed), compiled=True)
+    assert fast.kernel is not None and plain.kernel is None
+    a = _drive(plain, np.random.default_rng(50 + seed), 250)
+    b = _drive(fast, np.random.default_rng(50 + seed), 250)
+    for (ea, sa, wa, na), (eb, sb, wb, nb) in zip(a, b, strict=True):
+        assert ea == eb and na == nb
+        np.testing.assert_array_equal(sa, sb)
+        np.testing.assert_array_equal(wa, wb)
+    assert plain.resamples == fast.resamples > 10 and plain.reinits == fast.reinits >= 3
+
+
+def test_an_agent_never_loads_numba_for_its_filter() -> None:
+    """Where numba is not loaded already, the filter runs in numpy: numba would cost an agent
+    process about 100 MB of RSS."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from rant.core.config import load_config; from agent.brain import Brain;"
+            "b = Brain(load_config(), 0, 1); print(b.localiser.pf.kernel, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout.split()
+    assert out == ["None", "False"]
