@@ -163,12 +163,12 @@ class Brain:
                                      and isfinite(pose.theta)):
             pose = None
         self.pose = pose
-        odo = self.odo.advance(*motion)
+        self.odo.advance(*motion)
         if pose is not None and self.belief.origin is None:
             self.belief.anchor(pose.x, pose.y)
         ir = ir_arcs(sensors.ir, self.ir_max_value, self.arcs)
         cmd = self.fsm.step(t, pose, ir, samples, self.weather,
-                            moved_pose=pose if pose is not None else odo)
+                            moved_pose=pose if pose is not None else self.odo.pose)
         out: list[RadioOut] = []
         if cmd.bullseye is not None:
             out.append(Bullseye(robot=self.robot, tick=tick, seq=self._next_seq(),

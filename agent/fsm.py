@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,8 +21,7 @@ from rant.core.config import FSMSection
 EXPLORE, BLOB, RECOVER, UNSTUCK = "EXPLORE", "BLOB", "RECOVER", "UNSTUCK"
 
 
-@dataclass(frozen=True)
-class IrArcs:
+class IrArcs(NamedTuple):
     """IR readings grouped by arc, each normalised to [0, 1] (1 = contact)."""
 
     front_left: float
@@ -54,9 +54,12 @@ class Disc:
     r: float
 
 
-@dataclass(frozen=True)
-class Command:
-    """What the controller wants this tick; ``bullseye`` is a blob centre to announce."""
+class Command(NamedTuple):
+    """What the controller wants this tick; ``bullseye`` is a blob centre to announce.
+
+    This, :class:`IrArcs` and ``Pose`` are named tuples: made every tick, they cost half
+    what a frozen dataclass costs.
+    """
 
     v: float
     w: float

@@ -39,14 +39,18 @@ class DeadReckoning:
     """
 
     def __init__(self, pose: Pose) -> None:
-        self.pose = pose
+        self.x, self.y, self.theta = pose
 
-    def advance(self, d: float, dtheta: float) -> Pose:
-        """Move by ``d`` (m) after turning by ``dtheta`` (rad); the new pose."""
-        p = self.pose
-        theta = float(wrap_angle(p.theta + dtheta))
-        self.pose = Pose(p.x + d * math.sin(theta), p.y + d * math.cos(theta), theta)
-        return self.pose
+    @property
+    def pose(self) -> Pose:
+        """Where the robot is now."""
+        return Pose(self.x, self.y, self.theta)
+
+    def advance(self, d: float, dtheta: float) -> None:
+        """Move by ``d`` (m) after turning by ``dtheta`` (rad)."""
+        theta = self.theta = float(wrap_angle(self.theta + dtheta))
+        self.x += d * math.sin(theta)
+        self.y += d * math.cos(theta)
 
 
 class Localiser:
@@ -115,7 +119,7 @@ class PFLocaliser(Localiser):
             return []
         step = max(1, self.pf.n // k)
         xy = self.pf.particles[::step][:k, :2]
-        return [float(v) for v in xy.ravel()]
+        return xy.ravel().tolist()  # type: ignore[no-any-return]
 
 
 class OdometryLocaliser(Localiser):
@@ -139,8 +143,9 @@ class OdometryLocaliser(Localiser):
             if s.gps is None:
                 return None
             self.reckoning = DeadReckoning(Pose(s.gps[0], s.gps[1], s.compass))
-            return self.reckoning.pose
-        return self.reckoning.advance(*self._motion(s, motion))
+        else:
+            self.reckoning.advance(*self._motion(s, motion))
+        return self.reckoning.pose
 
 
 class GPSLocaliser(Localiser):

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import sys
 import types
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,9 +45,11 @@ def _wrap_into(a: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     np.subtract(a, np.pi, out=out)
 
 
-@dataclass(frozen=True)
-class Pose:
-    """A pose estimate in the paper's frame: metres, and radians from +y towards +x."""
+class Pose(NamedTuple):
+    """A pose estimate in the paper's frame: metres, and radians from +y towards +x.
+
+    A named tuple rather than a frozen dataclass: one is made every tick, at half the cost.
+    """
 
     x: float
     y: float
