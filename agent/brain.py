@@ -137,14 +137,17 @@ class Brain:
         r = self.wheel_radius_m
         left, right = (cmd.v + half) / r, (cmd.v - half) / r
         top = self.max_wheel * self.weather.speed_factor
-        big = max(abs(left), abs(right))
+        al, ar = abs(left), abs(right)
+        big = ar if ar > al else al
         if big > top:
             left, right = left * top / big, right * top / big
         lo, ro = self.wheels
         m = self.max_dw
-        left = lo + min(m, max(-m, left - lo))
-        right = ro + min(m, max(-m, right - ro))
-        return left, right
+        # lo + min(m, max(-m, left - lo)), written as comparisons: this runs every tick.
+        dl, dr = left - lo, right - ro
+        dl = dl if dl > -m else -m
+        dr = dr if dr > -m else -m
+        return lo + (dl if dl < m else m), ro + (dr if dr < m else m)
 
     # ------------------------------------------------------------------ the tick
 

@@ -284,24 +284,27 @@ class Fsm:
 
     def _steer(self, err: float) -> float:
         """Bounded proportional turn for heading error ``err``: in [-1, 1]."""
-        return max(-1.0, min(1.0, err / self.p.steer_saturation_rad))
+        x = err / self.p.steer_saturation_rad
+        x = x if x < 1.0 else 1.0  # max(-1, min(1, x)) as two comparisons: a hot path
+        return x if x > -1.0 else -1.0
 
     def _obstacle(self, ir: IrArcs) -> tuple[float, float, bool]:
         """IR avoidance: (turn rate, speed scale in [0, 1], front obstacle seen)."""
         p = self.p
         fl, fr = ir.front_left, ir.front_right
-        front = max(fl, fr)
-        w = p.ir_side_gain_radps * (max(0.0, ir.left - p.ir_side_threshold)
-                                    - max(0.0, ir.right - p.ir_side_threshold))
+        front = fr if fr > fl else fl  # max(fl, fr)
+        sl, sr = ir.left - p.ir_side_threshold, ir.right - p.ir_side_threshold
+        w = p.ir_side_gain_radps * ((sl if sl > 0.0 else 0.0) - (sr if sr > 0.0 else 0.0))
         if front < p.ir_front_threshold:
             return w, 1.0, False
         strength = (front - p.ir_front_threshold) / (1.0 - p.ir_front_threshold)
         side = 1.0 if fl >= fr else -1.0  # obstacle on the left: turn right (w > 0)
         turn = p.ir_turn_gain_radps * (0.5 + 0.5 * strength)
-        if min(fl, fr) >= p.ir_corner_threshold:
+        if (fr if fr < fl else fl) >= p.ir_corner_threshold:  # min(fl, fr)
             turn *= p.ir_corner_boost
         scale = (p.ir_hard_stop - front) / (p.ir_hard_stop - p.ir_front_threshold)
-        return w + side * turn, max(0.0, min(1.0, scale)), True
+        scale = scale if scale < 1.0 else 1.0
+        return w + side * turn, scale if scale > 0.0 else 0.0, True
 
     def _wall(self, pose: Pose | None) -> float:
         """Soft recentering towards the arena middle when within the wall margin."""
@@ -349,7 +352,9 @@ class Fsm:
                 * self._steer(err))
 
     def _clip_w(self, w: float) -> float:
-        return max(-self.p.max_turn_radps, min(self.p.max_turn_radps, w))
+        m = self.p.max_turn_radps
+        w = w if w < m else m  # max(-m, min(m, w))
+        return w if w > -m else -m
 
     # ------------------------------------------------------------------ modes
 

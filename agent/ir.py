@@ -68,7 +68,8 @@ def ir_arcs(readings: Sequence[float] | NDArray[np.float64], max_value: float,
     arcs = []
     for pick in index.pickers:
         vals = pick(readings)
-        arcs.append(min(1.0, float(max(vals)) / max_value) if vals else 0.0)
+        v = float(max(vals)) / max_value if vals else 0.0
+        arcs.append(v if v < 1.0 else 1.0)  # min(1, v)
     return IrArcs(*arcs)
 
 

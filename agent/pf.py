@@ -312,15 +312,19 @@ class ParticleFilter:
         assert k is not None
         sigma_t, sigma_d = self._sigmas(d, dtheta, noise_factor)
         noise = self.rng.standard_normal((3, self.n))
-        gx, gy = (gps[0], gps[1]) if gps is not None else (0.0, 0.0)
-        low = k.predict(st, noise, d, dtheta, sigma_t, sigma_d, gps is not None, gx, gy,
-                        p.gps_sigma_m * p.gps_sigma_m, self._row)
-        use_gps = gps is not None
-        if use_gps and low > p.reinit_gate_sigma ** 2:
-            self._reinit_position(gps)  # type: ignore[arg-type]
-            use_gps = False
-        top = k.weigh(st, self.log_w, self._w, self._row, use_gps, heading is not None,
-                      0.0 if heading is None else heading, p.heading_sigma_rad)
+        has_heading, h = heading is not None, 0.0 if heading is None else heading
+        if gps is None:  # nothing to decide between the two: one call
+            top = k.predict_weigh(st, noise, d, dtheta, sigma_t, sigma_d, self._row,
+                                  self.log_w, self._w, has_heading, h, p.heading_sigma_rad)
+        else:
+            low = k.predict(st, noise, d, dtheta, sigma_t, sigma_d, True, gps[0], gps[1],
+                            p.gps_sigma_m * p.gps_sigma_m, self._row)
+            use_gps = True
+            if low > p.reinit_gate_sigma ** 2:
+                self._reinit_position(gps)
+                use_gps = False
+            top = k.weigh(st, self.log_w, self._w, self._row, use_gps, has_heading, h,
+                          p.heading_sigma_rad)
         if not math.isfinite(top):
             self._recover(gps)
             self.maybe_resample()

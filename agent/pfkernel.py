@@ -185,6 +185,16 @@ def weigh(st: np.ndarray, log_w: np.ndarray, w: np.ndarray, d2: np.ndarray, use_
 
 
 @njit(**_OPTS)
+def predict_weigh(st: np.ndarray, noise: np.ndarray, d: float, dtheta: float,
+                  sigma_t: float, sigma_d: float, scratch: np.ndarray, log_w: np.ndarray,
+                  w: np.ndarray, has_heading: bool, heading: float,
+                  heading_sigma: float) -> float:
+    """:func:`predict` then :func:`weigh` in one call, for a tick without a fix."""
+    predict(st, noise, d, dtheta, sigma_t, sigma_d, False, 0.0, 0.0, 1.0, scratch)
+    return weigh(st, log_w, w, scratch, False, has_heading, heading, heading_sigma)
+
+
+@njit(**_OPTS)
 def finish(log_w: np.ndarray, w: np.ndarray, shift: float, tot: float, st: np.ndarray,
            sc: np.ndarray) -> float:
     """``log_w -= shift``, ``w /= tot``, ``sc = sin, cos of st[2]``; returns N_eff."""
