@@ -37,7 +37,7 @@ RadioIn = Union[SampleResponse, Block, StopAll]  # noqa: UP007 - kept readable a
 RadioOut = Union[SampleRequest, Bullseye, Telemetry]  # noqa: UP007
 
 
-@dataclass
+@dataclass(slots=True)
 class BrainOutput:
     """Wheel angular speeds (rad/s), radio messages to send this tick, and the FSM mode."""
 

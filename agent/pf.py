@@ -115,6 +115,8 @@ class ParticleFilter:
         self.initialised = False
         self.resamples = 0
         self.reinits = 0
+        self._gps_var = params.gps_sigma_m * params.gps_sigma_m
+        self._gate2 = params.reinit_gate_sigma ** 2
         self.kernel = None if compiled is False else compiled_steps()
         if compiled and self.kernel is None:
             raise RuntimeError("compiled PF steps unavailable (numba not loaded, or not "
@@ -289,10 +291,11 @@ class ParticleFilter:
     def _estimate(self, sc: NDArray[np.float64]) -> Pose:
         """The estimate, with ``sc`` the sines and cosines of the headings."""
         w, st = self._w, self.state
-        x = float(np.dot(w, st[0]))  # np.dot and @ are the same BLAS dot
-        y = float(np.dot(w, st[1]))
-        s = float(np.dot(w, sc[0]))
-        c = float(np.dot(w, sc[1]))
+        dot = w.dot  # the BLAS dot of np.dot and @, without their dispatch
+        x = float(dot(st[0]))
+        y = float(dot(st[1]))
+        s = float(dot(sc[0]))
+        c = float(dot(sc[1]))
         return Pose(x, y, float(np.arctan2(s, c)))
 
     def step(self, d: float, dtheta: float, gps: tuple[float, float] | None,
@@ -318,9 +321,9 @@ class ParticleFilter:
                                   self.log_w, self._w, has_heading, h, p.heading_sigma_rad)
         else:
             low = k.predict(st, noise, d, dtheta, sigma_t, sigma_d, True, gps[0], gps[1],
-                            p.gps_sigma_m * p.gps_sigma_m, self._row)
+                            self._gps_var, self._row)
             use_gps = True
-            if low > p.reinit_gate_sigma ** 2:
+            if low > self._gate2:
                 self._reinit_position(gps)
                 use_gps = False
             top = k.weigh(st, self.log_w, self._w, self._row, use_gps, has_heading, h,

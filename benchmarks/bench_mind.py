@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import json
+import os
 import platform
 import pstats
 import statistics
@@ -79,7 +80,8 @@ def main() -> None:
         return
     print(f"# {platform.node()} {platform.machine()} python {platform.python_version()}, "
           f"{time.strftime('%Y-%m-%d %H:%M')}, {a.robots} robots, {a.particles} particles, "
-          f"{a.weather}, {a.seconds:g} s, seed {a.seed}")
+          f"{a.weather}, {a.seconds:g} s, seed {a.seed}, load average "
+          f"{os.getloadavg()[0]:.2f}")
     runs = []
     for k in range(a.repeats):
         r = once(cfg)
@@ -87,11 +89,12 @@ def main() -> None:
         print(f"repeat {k}: mind {r['mind_us']:7.1f} us/tick/robot, floor "
               f"{r['floor_ms']:.3f} ms/tick", flush=True)
     med = {key: statistics.median(r[key] for r in runs) for key in ("mind_us", "floor_ms")}
+    low = {key: min(r[key] for r in runs) for key in ("mind_us", "floor_ms")}
     print(f"median: mind {med['mind_us']:.1f} us/tick/robot, floor {med['floor_ms']:.3f} "
-          f"ms/tick")
+          f"ms/tick (fastest repeat {low['mind_us']:.1f} us, {low['floor_ms']:.3f} ms)")
     if a.json:
-        Path(a.json).write_text(json.dumps({"config": vars(a), "runs": runs, "median": med},
-                                           indent=1))
+        Path(a.json).write_text(json.dumps({"config": vars(a), "runs": runs, "median": med,
+                                            "min": low}, indent=1))
 
 
 if __name__ == "__main__":
