@@ -108,8 +108,6 @@ class Brain:
     def _radio(self, tick: int, radio_in: list[RadioIn]) -> list[Sample]:
         """Handle STOP_ALL and BLOCK; return the answered samples we still wait for."""
         samples: list[Sample] = []
-        if not radio_in and not self.pending:
-            return samples
         for m in radio_in:
             if isinstance(m, StopAll):
                 self.stopped = True
@@ -155,8 +153,9 @@ class Brain:
              env: EnvState | None) -> BrainOutput:
         """One control tick: localise, read the radio, run the FSM, command the wheels."""
         tick, t = sensors.tick, sensors.tick * self.dt
-        self._apply_env(env)
-        samples = self._radio(tick, radio_in)
+        if env is not self._env:
+            self._apply_env(env)
+        samples = self._radio(tick, radio_in) if radio_in or self.pending else []
         if self.stopped:
             self.wheels = (0.0, 0.0)
             return BrainOutput(0.0, 0.0, [], "IDLE")

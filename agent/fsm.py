@@ -80,9 +80,13 @@ def bearing(dx: float, dy: float) -> float:
     return math.atan2(dx, dy)
 
 
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+
 def angle_diff(a: float, b: float) -> float:
     """a - b wrapped into [-pi, pi)."""
-    return (a - b + math.pi) % (2.0 * math.pi) - math.pi
+    return (a - b + PI) % TWO_PI - PI
 
 
 @dataclass

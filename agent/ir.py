@@ -68,7 +68,7 @@ def ir_arcs(readings: Sequence[float] | NDArray[np.float64], max_value: float,
     arcs = []
     for pick in index.pickers:
         vals = pick(readings)
-        v = float(max(vals)) / max_value if vals else 0.0
+        v = max(vals) / max_value if vals else 0.0  # readings are floats (msgspec makes them)
         arcs.append(v if v < 1.0 else 1.0)  # min(1, v)
     return IrArcs(*arcs)
 
