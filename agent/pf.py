@@ -71,6 +71,17 @@ def compiled_steps() -> types.ModuleType | None:
     return _KERNEL[0]
 
 
+def load_compiled_steps() -> bool:
+    """Load numba so that filters made from now on run compiled; True if they will.
+
+    For a process that hosts several minds and can afford numba's RSS (about 100 MB): the
+    one-robot agent process of the paper's deployment must not call it (80 MB limit).
+    """
+    import numba  # noqa: F401
+
+    return compiled_steps() is not None
+
+
 def _agrees(kernel: types.ModuleType) -> bool:
     """Both paths, default parameters, over 64 ticks that wrap headings, re-seed on a false
     fix and resample."""
