@@ -165,7 +165,7 @@ def main() -> None:
     print(f"{'N':>4} {'deployment':<13} {'RTF':>6} {'ms/tick':>8} | floor {'ms/tick':>7} "
           f"{'RTF':>6} {'overhead':>8} | floor ms world  minds referee mind/robot us | "
           f"CPU ms/tick {'all':>7} | RSS MiB {'world':>5} {'agent':>5} | run ms: wait "
-          f"mind/agent mind/host")
+          f"mind/agent mind/host | floor = run")
     for n in (int(x) for x in a.robots.split(",")):
         fl = floor(n, secs.get(n, 10.0), a.seed)
         fs = fl["split_ms"]
@@ -173,6 +173,9 @@ def main() -> None:
             r = run(n, secs.get(n, 10.0), dep, a.seed)
             r["floor"] = fl
             r["overhead"] = r["ms_per_tick"] / fl["ms_per_tick"]
+            # The floor is the same computation: its hotspots and samples are the run's.
+            r["floor_same_results"] = (fl["hotspots_found"], fl["samples"]) == (
+                r["results"]["hotspots_found"], r["results"]["samples"])
             rows.append(r)
             c, m, s = r["cpu_ms_per_tick"], r["peak_rss_mib"], r["split_ms"]
             print(f"{n:>4} {dep:<13} {r['rtf']:>6.1f} {r['ms_per_tick']:>8.2f} | "
@@ -181,7 +184,8 @@ def main() -> None:
                   f"{fs['mind_per_robot_us']:>13.1f} | {'':11} {c['all']:>7.2f} | "
                   f"{'':7} {m['world']:>5.0f} {m['agent']:>5.0f} | {'':7}"
                   f"{s['barrier_wait']:>5.2f} {s['agent_mind_mean']:>10.3f} "
-                  f"{s['agent_mind_per_host']:>9.3f}", flush=True)
+                  f"{s['agent_mind_per_host']:>9.3f} | {r['floor_same_results']!s:>11}",
+                  flush=True)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
 
