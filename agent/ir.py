@@ -11,13 +11,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from operator import itemgetter
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from agent.fsm import IrArcs
 
-Picker = Callable[[Sequence[float]], tuple[float, ...]]
+Picker = Callable[[Any], tuple[float, ...]]  # readings (list or array) -> an arc's readings
 
 
 def _picker(idx: list[int]) -> Picker:
@@ -75,5 +76,5 @@ def ir_arcs(readings: Sequence[float] | NDArray[np.float64], max_value: float,
 
 def layout_bearings(sensors_cfg: object) -> NDArray[np.float64]:
     """Sensor bearings from the body spec's ``ir_layout`` rows (fwd, left, bearing)."""
-    rows = np.asarray(sensors_cfg.ir_layout, dtype=float)  # type: ignore[attr-defined]
+    rows = np.asarray(sensors_cfg.ir_layout, dtype=np.float64)  # type: ignore[attr-defined]
     return rows[:, 2]

@@ -23,14 +23,12 @@ import numpy as np
 from numba import config as numba_config
 from numba import njit
 
-USING_SVML = bool(numba_config.USING_SVML)  # Intel's vector maths would change the bits
+# Intel's vector maths (SVML) would change the bits of sin and cos.
+USING_SVML = bool(getattr(numba_config, "USING_SVML", False))
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 PW_BLOCK = 128  # numpy's pairwise summation block (PW_BLOCKSIZE)
-
-_OPTS = {"cache": True, "nogil": True, "error_model": "numpy"}
-
 
 @njit(inline="always")
 def _wrap(a: float) -> float:
@@ -78,7 +76,7 @@ def _block(a: np.ndarray, lo: int, n: int, square: bool) -> float:
     return res
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _pairwise(a: np.ndarray, lo: int, n: int, square: bool) -> float:
     """numpy's pairwise sum of ``a[lo:lo + n]`` (of its squares with ``square``).
 
@@ -118,13 +116,13 @@ def _pairwise(a: np.ndarray, lo: int, n: int, square: bool) -> float:
     return ret
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True, error_model="numpy")
 def total(w: np.ndarray) -> float:
     """``w.sum()``, numpy's way."""
     return _pairwise(w, 0, w.shape[0], False)
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True, error_model="numpy")
 def predict(st: np.ndarray, noise: np.ndarray, d: float, dtheta: float, sigma_t: float,
             sigma_d: float, has_gps: bool, gx: float, gy: float, s2: float,
             d2: np.ndarray) -> float:
@@ -152,7 +150,7 @@ def predict(st: np.ndarray, noise: np.ndarray, d: float, dtheta: float, sigma_t:
     return low
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True, error_model="numpy")
 def weigh(st: np.ndarray, log_w: np.ndarray, w: np.ndarray, d2: np.ndarray, use_gps: bool,
           has_heading: bool, heading: float, heading_sigma: float) -> float:
     """Likelihoods into ``log_w``; then ``w = log_w - top``. Returns ``top`` (the max, NaN
@@ -184,7 +182,7 @@ def weigh(st: np.ndarray, log_w: np.ndarray, w: np.ndarray, d2: np.ndarray, use_
     return top
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True, error_model="numpy")
 def predict_weigh(st: np.ndarray, noise: np.ndarray, d: float, dtheta: float,
                   sigma_t: float, sigma_d: float, scratch: np.ndarray, log_w: np.ndarray,
                   w: np.ndarray, has_heading: bool, heading: float,
@@ -194,7 +192,7 @@ def predict_weigh(st: np.ndarray, noise: np.ndarray, d: float, dtheta: float,
     return weigh(st, log_w, w, scratch, False, has_heading, heading, heading_sigma)
 
 
-@njit(**_OPTS)
+@njit(cache=True, nogil=True, error_model="numpy")
 def finish(log_w: np.ndarray, w: np.ndarray, shift: float, tot: float, st: np.ndarray,
            sc: np.ndarray) -> float:
     """``log_w -= shift``, ``w /= tot``, ``sc = sin, cos of st[2]``; returns N_eff."""
