@@ -123,7 +123,7 @@ class Floor:
         self.n_down = [0] * n
         self.down: list[list[Any]] = [[] for _ in range(n)]  # sent to each robot in t - 1
         self.readings = self.sim.sense(0)
-        self.world_s = self.minds_s = self.referee_s = 0.0
+        self.wall_s = self.world_s = self.minds_s = self.referee_s = 0.0
 
     def _offer(self, radio: Radio, key: str, msg: object) -> bool:
         """The lossy radio's decision for one message: one draw, as ``Radio.send`` makes it."""
@@ -217,18 +217,18 @@ class Floor:
                 for name, c in procs.items()}
 
     def run(self, ticks: int | None = None) -> FloorResult:
-        """Step until the run's stop condition, or at most ``ticks`` ticks; the result."""
+        """Step until the run's stop condition, or until tick ``ticks``; the run so far."""
         limit = self.total_ticks if ticks is None else min(ticks, self.total_ticks)
         begin_loop()  # as every process does when its loop starts (start-up heap frozen)
         t0 = time.perf_counter()
         while not self.stop_reason and self.tick < limit:
             self.step()
-        wall = time.perf_counter() - t0
+        self.wall_s += time.perf_counter() - t0
         ref = self.referee
         mp = ref.maps
         return FloorResult(
             robots=self.n, ticks=self.tick, period_s=self.cfg.clock.period_s,
-            stop_reason=self.stop_reason or "tick_limit", wall_s=wall, world_s=self.world_s,
+            stop_reason=self.stop_reason or "tick_limit", wall_s=self.wall_s, world_s=self.world_s,
             minds_s=self.minds_s, referee_s=self.referee_s,
             hotspots_found=ref.hotspots_found, samples=mp.samples,
             maps_digest=maps_digest(mp.P, mp.V, mp.B, mp.C), counts=dict(ref.counts),
