@@ -117,7 +117,7 @@ class ParticleFilter:
         self.p = params
         self.rng = rng
         self.n = params.particles
-        self.state = np.zeros((3, self.n))  # rows x, y, theta: contiguous for speed
+        self.state = np.zeros((3, self.n))  # rows x, y, theta (Fortran-ordered once resampled)
         self.log_w = np.full(self.n, -np.log(self.n))
         self._w = np.full(self.n, 1.0 / self.n)
         self._neff: float | None = None  # N_eff of _w, computed when first asked
