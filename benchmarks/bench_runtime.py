@@ -12,8 +12,9 @@ It also runs the compute floor (``rant.testing.floor``: the same world, minds an
 on the same seed, in one thread, no transport) once per N, and prints the floor's ms per
 tick and real-time factor and the overhead ratio, runtime ms per tick / floor ms per tick.
 
-A deployment is ``processes:K`` (one agent process per K robots, ``run.agents_per_process
-= K``) or the name of a ``run.deployment`` (for example ``one-process``).
+A deployment is ``KIND:K``: ``run.deployment = KIND`` (``processes``, the paper's runtime,
+or ``one-process``, every role on one session in one thread) with K robots to an agent host
+(``run.agents_per_process = K``; in ``processes`` one OS process per host).
 
 Usage: python benchmarks/bench_runtime.py [--robots 1,5,20,50,100]
        [--deployments processes:1,processes:5] [--per-process K]
@@ -37,15 +38,14 @@ from rant.core.config import load_config
 from rant.launch.launcher import resolve
 
 DEFAULT_SECONDS = {1: 60.0, 5: 60.0, 20: 30.0, 50: 20.0, 100: 10.0}
-DEFAULT_DEPLOYMENTS = "processes:1,processes:5"
+DEFAULT_DEPLOYMENTS = "processes:1,processes:5,one-process:1,one-process:5"
 
 
 def deployment_overrides(name: str) -> list[str]:
-    """Config overrides of one deployment: ``processes:K`` or a ``run.deployment`` name."""
+    """Config overrides of one deployment ``KIND[:K]``: ``run.deployment = KIND``
+    (processes | one-process) with K robots to an agent host (``run.agents_per_process``)."""
     kind, _, per = name.partition(":")
-    if kind == "processes":  # today's only deployment; no run.deployment key yet
-        return [f"run.agents_per_process={int(per or 1)}"]
-    return [f'run.deployment="{name}"']
+    return [f'run.deployment="{kind}"', f"run.agents_per_process={int(per or 1)}"]
 
 
 def mission_overrides(robots: int, seconds: float, seed: int) -> list[str]:

@@ -67,7 +67,8 @@ def test_floor_is_the_multi_process_run(tmp_path: Path, extra: tuple[str, ...]) 
     assert (res["ticks"], res["stop_reason"]) == (floor.ticks, floor.stop_reason)
     assert res["hotspots_found"] == floor.hotspots_found >= 1
     assert res["messages"]["dropped"] > 0
-    runtime = {name: {k: p[k] for k in ("sent", "dropped", "digest")}
+    runtime = {name: {"sent": p["sent"], "dropped": p["dropped"],
+                      "digest": res["digests"][name]}
                for name, p in res["messages"]["per_process"].items()}
     assert runtime == floor.messages
     hot = json.loads((tmp_path / "hotspots.json").read_text())
