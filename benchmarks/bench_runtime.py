@@ -105,7 +105,9 @@ def run(robots: int, seconds: float, deployment: str, seed: int) -> dict[str, An
         "rtf": res["sim_time_s"] / loop, "ms_per_tick": wall_ms,
         "cpu_ms_per_tick": {"world": cpu("world"), "supervisor": cpu("supervisor"),
                             "agent_host": host_cpu_ms,
-                            "all": cpu("world") + cpu("supervisor")
+                            # one-process: every role's file reports the one process
+                            "all": cpu("world") if deployment.startswith("one-process")
+                            else cpu("world") + cpu("supervisor")
                             + sum(hosts_cpu.values()) * per_tick},
         "peak_rss_mib": {"world": rss("world"), "supervisor": rss("supervisor"),
                          "agent": rss("agent")},

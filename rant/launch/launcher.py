@@ -31,8 +31,6 @@ from rant.launch.results import (
 from rant.net.topology import Topology
 from rant.net.transport import free_tcp_endpoint
 
-OBSERVER_POLL_S = 0.05  # s (wall) ; how often the launcher looks for the observer's listener
-
 
 class LaunchError(RuntimeError):
     """A child process failed to start or the run could not be set up."""
@@ -290,7 +288,7 @@ def spawn_observer(mission: Mission, listeners: Sequence[str], extra_connect: Se
         with socket.socket() as probe:  # a port has no event to wait on: poll it
             if probe.connect_ex((host, int(port))) == 0:
                 break
-        time.sleep(OBSERVER_POLL_S)
+        time.sleep(mission.cfg.clock.launcher_poll_s)
     return ["--connect", observer]
 
 

@@ -89,7 +89,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
     sim, judge = default_sim(cfg), default_judge(cfg)
     minds = {r: default_mind(cfg, r) for r in range(cfg.run.robots)}
     with zenoh.open(make_config(cfg.transport, listen, connect, "world")) as session:
-        nodes = [Node(session=session, poll=True) for _ in range(2 + len(groups))]
+        nodes = [Node(session=session, poll=True, poll_step_s=cfg.clock.one_process_idle_s)
+                 for _ in range(2 + len(groups))]
         world = WorldProcess(cfg, nodes[0], sim)
         world.ticker.truth.open_journal(out, cfg.run.robots)
         sup = SupervisorProcess(cfg, nodes[1], judge)

@@ -21,8 +21,6 @@ import zenoh
 
 from rant.core.config import TransportSection
 
-POLL_STEP_S = 0.0005  # s (wall): a polled Node waiting for a sample looks this often
-
 
 @dataclass(frozen=True)
 class Inbound:
@@ -87,7 +85,7 @@ class Node:
 
     def __init__(self, conf: zenoh.Config | None = None,
                  session: zenoh.Session | None = None, poll: bool = False,
-                 channel_size: int = 65536) -> None:
+                 channel_size: int = 65536, poll_step_s: float = 0.0005) -> None:
         """Open a session of its own from ``conf``, or share ``session`` (not closed here).
 
         Roles sharing one session (the one-process deployment) each get their own Node:
@@ -96,7 +94,8 @@ class Node:
         :meth:`drain` empties: a put from the same session is in the channel when the put
         returns (no thread hand-off, about 1.4 us), where a Python callback runs later on
         a Zenoh thread. A channel is sized for many ticks of traffic: a full one would
-        block its publisher.
+        block its publisher. ``poll_step_s``: how often a polled :meth:`next` looks again
+        (the one-process deployment passes ``clock.one_process_idle_s``).
         """
         self.own_session = session is None
         if session is None:
@@ -105,6 +104,7 @@ class Node:
         self.session = session
         self.poll = poll
         self.channel_size = channel_size
+        self.poll_step_s = poll_step_s
         self.inbox: queue.SimpleQueue[Inbound] = queue.SimpleQueue()
         self.max_backlog = 0  # deepest inbox seen: stays bounded when the loop keeps up
         self._subs: list[Any] = []
@@ -230,7 +230,7 @@ class Node:
             except queue.Empty:
                 if deadline.expired():
                     return None
-                time.sleep(min(POLL_STEP_S, deadline.left()))
+                time.sleep(min(self.poll_step_s, deadline.left()))
 
 
 class Deadline:
