@@ -26,6 +26,7 @@ from rant.core.keys import Keys
 from rant.core.messages import Codec, EnvState, Hello, Ready, Sensors, Stop
 from rant.net.lifecycle import WorldGoneError, run_dir, run_id
 from rant.net.radio import put, write_stats
+from rant.net.reactor import serve
 from rant.net.transport import Deadline, Inbound, Node, make_config
 
 log = logging.getLogger("rant.agent")
@@ -143,25 +144,13 @@ class AgentHost:
                 and self.startup.expired()):
             raise TimeoutError("no tick from the world within the startup timeout")
 
-    @property
-    def finished(self) -> bool:
-        """STOP heard: the run is over."""
-        return self.stop is not None
-
     def wait_s(self) -> float:
         """How long the shell may block for the next sample."""
         return self.cfg.clock.poll_s
 
     def run(self) -> None:
         """Join the run, then step every core whenever its tick is complete, until STOP."""
-        while self.stop is None:
-            item = self.node.next(self.wait_s())
-            if item is not None:
-                self.handle(item)
-                for more in self.node.drain():
-                    self.handle(more)
-            self.advance()
-            self.idle(item is None)
+        serve(self, lambda: self.stop is not None)
 
     def stats(self) -> dict[int, dict[str, object]]:
         """Per-robot facts of the run (codec-level invalid input is shared: counted once)."""

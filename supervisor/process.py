@@ -24,6 +24,7 @@ from rant.core.messages import Codec, Hello, Stop, SupervisorDone
 from rant.core.rng import stream
 from rant.net.lifecycle import WorldGoneError, begin_loop, run_dir, run_id
 from rant.net.radio import Counters, Radio, counted, write_stats
+from rant.net.reactor import serve
 from rant.net.roster import Roster
 from rant.net.transport import Deadline, Inbound, Node, make_config
 from supervisor import recovery
@@ -171,15 +172,7 @@ class SupervisorProcess:
 
     def run(self) -> None:
         """Join, then handle ticks until STOP."""
-        while self.phase != OVER:
-            item = self.node.next(self.wait_s())
-            if item is not None:
-                self.handle(item)
-                for more in self.node.drain():
-                    self.handle(more)
-            while self.advance():
-                pass
-            self.idle(item is None)
+        serve(self, lambda: self.phase == OVER)
 
 
 def stats(proc: SupervisorProcess) -> dict[str, object]:

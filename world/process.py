@@ -25,6 +25,7 @@ from rant.core.messages import WheelCmd as Cmd
 from rant.net.barrier import Barrier
 from rant.net.lifecycle import begin_loop, run_dir, run_id
 from rant.net.radio import Counters, write_stats
+from rant.net.reactor import serve
 from rant.net.roster import Roster
 from rant.net.transport import Deadline, Inbound, Node, make_config
 from world.announce import Announcer
@@ -172,15 +173,7 @@ class WorldProcess:
 
     def run(self) -> str:
         """Join, then tick until a stop condition; returns the stop reason."""
-        while self.phase != OVER:
-            item = self.node.next(self.wait_s())
-            if item is not None:
-                self.handle(item)
-                for more in self.node.drain():
-                    self.handle(more)
-            while self.advance():
-                pass
-            self.idle(item is None)
+        serve(self, lambda: self.phase == OVER)
         return self.stop_reason
 
     def announce_stop(self, reason: str) -> None:

@@ -20,7 +20,6 @@ import logging
 import sys
 import time
 from collections.abc import Sequence
-from typing import Protocol
 
 import zenoh
 
@@ -29,7 +28,8 @@ from agent.process import finish as finish_agents
 from rant.core.config import Config
 from rant.net.flags import add_common_args, load_or_exit, overrides_from_args
 from rant.net.lifecycle import WorldGoneError, install_signal_handlers, run_dir
-from rant.net.transport import Inbound, Node, make_config
+from rant.net.reactor import Reactor
+from rant.net.transport import Node, make_config
 from supervisor.checkpoint import Journal
 from supervisor.environment import write_environment_state
 from supervisor.process import SupervisorProcess, default_judge
@@ -41,18 +41,7 @@ from world.supervisor_link import SupervisorLostError
 log = logging.getLogger("rant.oneprocess")
 
 
-class Role(Protocol):
-    """The reactor shape every process shell has."""
-
-    node: Node
-
-    def handle(self, item: Inbound) -> None: ...
-    def advance(self) -> bool: ...
-    def idle(self, timed_out: bool) -> None: ...
-    def wait_s(self) -> float: ...
-
-
-def step_all(roles: Sequence[Role]) -> bool:
+def step_all(roles: Sequence[Reactor]) -> bool:
     """One pass in tick order: each role takes its samples and moves on; True if any did."""
     moved = False
     for role in roles:
@@ -65,7 +54,7 @@ def step_all(roles: Sequence[Role]) -> bool:
     return moved
 
 
-def drive(world: WorldProcess, roles: Sequence[Role], idle_s: float) -> str:
+def drive(world: WorldProcess, roles: Sequence[Reactor], idle_s: float) -> str:
     """Step every role until the world's run is over; returns the stop reason.
 
     Within a tick every put is local and lands in its subscriber's channel at once, so the
