@@ -275,8 +275,12 @@ def test_a_run_with_a_live_observer_has_the_results_of_one_without(tmp_path: Pat
     assert watched == plain
     ents, _ = read(rrd)
     ticks = watched["ticks"]
-    for r in (0, 1):  # truth from the world, every tick; telemetry from the agents' links
-        assert sorted(set(ents[f"/arena/robots/{r}/truth"].ticks)) == list(range(ticks))
+    for r in (0, 1):
+        # Truth from the world on every tick from the one the observer's link came up on
+        # (it holds no tick, so when that is depends on the machine's load) to the end,
+        # with no gap; telemetry from the agents' links.
+        seen = sorted(set(ents[f"/arena/robots/{r}/truth"].ticks))
+        assert seen and seen == list(range(seen[0], ticks))
         assert ents[f"/arena/robots/{r}/estimate"].ticks
     texts = [t[0] for t in ents["/events"].columns["TextLog:text"]]
     assert any(t.startswith("stop at tick") and t.endswith("time_limit") for t in texts), texts
