@@ -236,8 +236,14 @@ class Fsm:
         """True inside an own forbidden disc or (with coordination) a blocked one."""
         if self.coordination and blocked:
             return True
-        discs = self.forbidden + self.blocked
-        return any(math.hypot(x - d.x, y - d.y) < d.r for d in discs)
+        return any(math.hypot(x - d.x, y - d.y) < d.r for d in self._discs())
+
+    def _discs(self) -> list[Disc]:
+        """The discs this robot keeps out of: its own blob centres (unless coordination is
+        off and ``forbid_when_uncoordinated`` is false: strict OFF) and BLOCK discs (kept
+        only with coordination on)."""
+        own = self.forbidden if (self.coordination or self.p.forbid_when_uncoordinated) else []
+        return own + self.blocked
 
     def _leave_blob(self, t: float, pose: Pose | None,
                     announce: bool) -> tuple[float, float] | None:
@@ -338,7 +344,7 @@ class Fsm:
         if pose is None:
             return 0.0
         w = 0.0
-        for d in self.forbidden + self.blocked:
+        for d in self._discs():
             dist = math.hypot(pose.x - d.x, pose.y - d.y)
             reach = d.r + self.p.repel_margin_m
             if dist >= reach:

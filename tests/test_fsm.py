@@ -252,3 +252,22 @@ def test_brain_avoids_the_wall_ahead_in_the_world(cfg: Config) -> None:
         turned = turned or abs(th) > math.pi / 2
     assert turned
     assert closest > 0.5 * c.world.robot.length_m + 0.05
+
+
+@pytest.mark.parametrize(("coordination", "keep_own", "avoided"), [
+    (True, True, True), (True, False, True),  # coordination on: own discs always kept
+    (False, True, True),  # the default OFF: BLOCK ignored, the private list kept
+    (False, False, False),  # strict OFF: no long-term repulsion at all
+])
+def test_own_forbidden_discs_under_both_readings_of_coordination_off(
+        cfg: Config, coordination: bool, keep_own: bool, avoided: bool) -> None:
+    """The paper's OFF as a config choice (agent.fsm.forbid_when_uncoordinated)."""
+    c = with_overrides(cfg, [f"agent.fsm.forbid_when_uncoordinated={str(keep_own).lower()}"])
+    fsm = make_fsm(c, coordination=coordination)
+    from agent.fsm import Disc
+
+    fsm.forbidden.append(Disc(1.0, 1.0, c.agent.fsm.forbid_radius_m))
+    assert fsm._excluded(1.1, 1.0, blocked=False) is avoided
+    assert fsm._excluded(3.0, 3.0, blocked=False) is False
+    near = Pose(1.0 + c.agent.fsm.forbid_radius_m + 0.1, 1.0, 0.0)  # just outside the disc
+    assert (fsm._repel(near) != 0.0) is avoided

@@ -216,6 +216,7 @@ class FSMSection:
     repel_margin_m: float
     repel_gain_radps: float
     forbid_radius_m: float
+    forbid_when_uncoordinated: bool
     pheromone_gain_radps: float
     pheromone_grad_scale: float
     blob_speed_mps: float
