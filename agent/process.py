@@ -20,15 +20,20 @@ from pathlib import Path
 
 from agent.core import AgentCore
 from rant.core import bundle
-from rant.core.config import Config
+from rant.core.config import Config, ConfigError, config_diff, config_digest, config_from_toml
 from rant.core.contract import Mind
 from rant.core.keys import Keys
 from rant.core.messages import Codec, EnvState, Hello, Ready, Sensors, Stop
 from rant.net.lifecycle import WorldGoneError, run_dir, run_id
 from rant.net.radio import put, write_stats
+from rant.net.runconfig import query_runs
 from rant.net.transport import Deadline, Inbound, Node, make_config
 
 log = logging.getLogger("rant.agent")
+
+
+class ConfigMismatchError(RuntimeError):
+    """The world's shared config is not this agent's: joining would break the run."""
 
 
 class AgentHost:
@@ -57,6 +62,8 @@ class AgentHost:
         self.need_ready = True  # answer hellos with READY until the world admits us
         self.next_ready = 0.0
         self.startup = Deadline(cfg.clock.startup_timeout_s)
+        self.digest = config_digest(cfg)  # carried by READY; the world's HELLO carries its own
+        self.next_notice = time.monotonic() + cfg.clock.join_notice_s
         # Declaration order matters: data keys first, hellos last, so hearing a hello
         # implies the data subscriptions were announced before it on the same link.
         if self.host >= 0:
@@ -91,6 +98,8 @@ class AgentHost:
         elif topic == "hello":
             msg = self.codec.decode(Hello, item.payload)
             if isinstance(msg, Hello):
+                if msg.role == "world" and msg.config != self.digest:
+                    raise ConfigMismatchError(self._mismatch())
                 if msg.role == "world":
                     self.heard_world = True
                 else:
@@ -103,7 +112,7 @@ class AgentHost:
                     self.next_ready = now + self.cfg.clock.ready_repeat_s
                     for core in self.cores.values():
                         put(core.pub_ready, "", Ready(role="agent", id=core.robot,
-                                                      host=self.host))
+                                                      host=self.host, config=self.digest))
         elif topic == "env":
             msg = self.codec.decode(EnvState, item.payload)
             if isinstance(msg, EnvState):
@@ -123,6 +132,22 @@ class AgentHost:
                 log.warning("lost the world; waiting up to %.0f s for it to come back",
                             self.cfg.faults.reconnect_timeout_s)
 
+    def _mismatch(self) -> str:
+        """Why the world's config digest is not ours, naming the differing keys if the
+        world's config can be fetched (``rant/<run>/config``)."""
+        runs = query_runs(self.node.session, self.keys.root.split("/", 1)[1],
+                          self.cfg.clock.config_query_s)
+        theirs = next(iter(runs.values()), None)
+        head = f"this agent's config is not the run's ({self.keys.root})"
+        if theirs is None:
+            return f"{head}: digests differ and the world's config could not be fetched"
+        try:
+            keys = config_diff(self.cfg, config_from_toml(theirs.toml))
+        except ConfigError as exc:
+            return f"{head}: the world's config does not load here ({exc})"
+        return (f"{head}: differing keys {', '.join(keys)}; start the agent without "
+                "--config to use the run's config, or fix those keys")
+
     def advance(self) -> bool:
         """Step every robot whose tick is complete; True if any did."""
         stepped = False
@@ -139,9 +164,23 @@ class AgentHost:
         """Timers: the world's loss past ``faults.reconnect_timeout_s``, the startup timeout."""
         if self.world_lost is not None and self.world_lost.expired():
             raise WorldGoneError("world disappeared")
-        if (timed_out and all(c.ticks is None for c in self.cores.values())
-                and self.startup.expired()):
-            raise TimeoutError("no tick from the world within the startup timeout")
+        if all(c.ticks is None for c in self.cores.values()):
+            if timed_out and self.startup.expired():
+                raise TimeoutError(f"no tick from the world within the startup timeout "
+                                   f"({self.cfg.clock.startup_timeout_s:g} s): "
+                                   f"{self._join_state()}")
+            if time.monotonic() >= self.next_notice:
+                log.warning("still joining %s: %s", self.keys.root, self._join_state())
+                self.next_notice = time.monotonic() + self.cfg.clock.join_notice_s
+
+    def _join_state(self) -> str:
+        """What the join has heard so far, for the notices and the timeout."""
+        said = "yes" if self.next_ready else "no"
+        return (f"world HELLO {'heard' if self.heard_world else 'not heard'}, supervisor "
+                f"HELLO {'heard' if self.heard_supervisor else 'not heard'}, ENV "
+                f"{'heard' if self.env is not None else 'not heard'}, READY sent {said}, "
+                "no SENSORS yet (the world starts when every agent and the supervisor "
+                "are in)")
 
     @property
     def finished(self) -> bool:
@@ -194,8 +233,12 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
         except TimeoutError as exc:
             log.error("robot %s: %s", name, exc)
             code = 3
+        except ConfigMismatchError as exc:
+            log.error("robot %s: error: %s", name, exc)
+            code = 2
         finally:
-            finish(host, minds, out, time.monotonic() - t0)
+            if code != 2:  # a refused agent was never in the run: its files would be noise
+                finish(host, minds, out, time.monotonic() - t0)
     return code
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 
-from rant.core.config import Config
+from rant.core.config import Config, config_digest
 from rant.core.keys import Keys
 from rant.core.messages import EnvState, Hello, Ready
 from rant.net.radio import put
@@ -22,6 +22,7 @@ class Handshake:
     def __init__(self, cfg: Config, node: Node, keys: Keys, env: EnvState) -> None:
         self.clock = cfg.clock
         self.robots = cfg.run.robots
+        self.digest = config_digest(cfg)  # the world admits only a READY with its own digest
         self.env = env
         self.pub_hello = node.publisher(keys.hello("supervisor"))
         self.pub_ready = node.publisher(keys.ready("supervisor"))
@@ -34,7 +35,8 @@ class Handshake:
     def announce(self) -> None:
         """ENV then HELLO (agents wait for both before they say READY)."""
         put(self.pub_env, "", self.env)
-        put(self.pub_hello, "", Hello(role="supervisor", robots=self.robots))
+        put(self.pub_hello, "", Hello(role="supervisor", robots=self.robots,
+                                            config=self.digest))
 
     def until_first_tick(self) -> None:
         """Before tick 0: announce every ``clock.hello_period_s``; fail past the timeout."""
@@ -60,4 +62,4 @@ class Handshake:
                 self.rejoin_expect <= tokens or self.rejoin_wait.expired()):
             return
         self.rejoin_wait = None
-        put(self.pub_ready, "", Ready(role="supervisor", id=0))
+        put(self.pub_ready, "", Ready(role="supervisor", id=0, config=self.digest))

@@ -100,8 +100,8 @@ def test_existing_folder_needs_force_and_cli_runs_as_module(tmp_path: Path) -> N
 
 
 def test_every_role_gets_a_private_config_and_its_own_password(plain_dir: Path) -> None:
-    names = roles(2)
-    assert names == ["world", "supervisor", "observer", "agent-0", "agent-1"]
+    assert roles(2) == ["world", "supervisor", "observer", "agent-0", "agent-1"]
+    names = [*roles(2), "router"]  # and a zenohd router's config (router.json5)
     lines = (plain_dir / "credentials.txt").read_text().splitlines()
     users = dict(line.split(":", 1) for line in lines)
     assert sorted(users) == sorted(names)
@@ -114,8 +114,12 @@ def test_every_role_gets_a_private_config_and_its_own_password(plain_dir: Path) 
         zenoh.Config.from_file(str(path))  # Zenoh accepts it
         auth = conf["transport"]["auth"]["usrpwd"]
         assert (auth["user"], auth["password"]) == (name, users[name])
-        assert conf["listen"]["endpoints"] == []  # nobody listens unless launch says so
-        listener = name in ("world", "supervisor")
+        if name == "router":  # zenohd listens where agents reach it: the file says so
+            assert conf["mode"] == "router" and conf["listen"]["endpoints"] == [
+                "tcp/0.0.0.0:7447"]
+        else:
+            assert conf["listen"]["endpoints"] == []  # nobody listens unless launch says so
+        listener = name in ("world", "supervisor", "router")
         assert ("access_control" in conf) == listener
         assert ("dictionary_file" in auth) == listener
 

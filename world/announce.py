@@ -2,12 +2,13 @@
 
 Hellos go out every ``clock.hello_period_s`` while the run gathers and every
 ``clock.rejoin_hello_period_s`` once it runs (so a restarted process can join a run in
-progress); PROGRESS reaches the launcher at most every ``clock.progress_period_s``.
+progress), each with the digest of the world's shared config keys; PROGRESS reaches the
+launcher at most every ``clock.progress_period_s``.
 """
 
 from __future__ import annotations
 
-from rant.core.config import Config
+from rant.core.config import Config, config_digest
 from rant.core.keys import Keys
 from rant.core.messages import Hello, Progress, Stop
 from rant.net.radio import put
@@ -20,6 +21,7 @@ class Announcer:
     def __init__(self, cfg: Config, node: Node, keys: Keys) -> None:
         self.clock = cfg.clock
         self.robots = cfg.run.robots
+        self.digest = config_digest(cfg)  # agents compare it with their own (handshake check)
         self.pub_hello = node.publisher(keys.hello("world"))
         self.pub_progress = node.publisher(keys.progress())
         self.pub_stop = node.publisher(keys.stop(), express=True)
@@ -29,7 +31,8 @@ class Announcer:
     def hello(self, now: float, running: bool) -> None:
         """HELLO if its period has passed."""
         if now >= self.next_hello:
-            put(self.pub_hello, "", Hello(role="world", robots=self.robots))
+            put(self.pub_hello, "", Hello(role="world", robots=self.robots,
+                                            config=self.digest))
             self.next_hello = now + (self.clock.rejoin_hello_period_s if running
                                      else self.clock.hello_period_s)
 

@@ -26,6 +26,7 @@ from rant.net.barrier import Barrier
 from rant.net.lifecycle import begin_loop, run_dir, run_id
 from rant.net.radio import Counters, write_stats
 from rant.net.roster import Roster
+from rant.net.runconfig import ConfigServer
 from rant.net.transport import Deadline, Inbound, Node, make_config
 from world.announce import Announcer
 from world.supervisor_link import SupervisorLostError, SupervisorWatch
@@ -37,6 +38,10 @@ JOIN, START, CMDS, DONE, OVER = range(5)  # phases of the world's reactor
 
 class StartupError(RuntimeError):
     """Not every process joined within the startup timeout."""
+
+    def __init__(self, message: str, facts: dict[str, object]) -> None:
+        super().__init__(message)
+        self.facts = facts  # who was missing or refused, for proc/world.json and the launcher
 
 
 class WorldProcess:
@@ -50,6 +55,11 @@ class WorldProcess:
         self.sup = SupervisorWatch(cfg, node.publisher(k.resync(), express=True))
         self.phase, self.barrier, self.stop_reason = JOIN, Barrier(0, set()), ""
         self.say = Announcer(cfg, node, k)
+        # Agents started with --connect alone fetch the run's config here (rant.net.runconfig);
+        # a READY whose config digest is not ours is refused (the agent names the keys).
+        self.served = ConfigServer(node.session, k, cfg, run_id(cfg))
+        self.refused: dict[str, str] = {}  # "agent 3" / "supervisor" -> their digest
+        self.startup: dict[str, object] = {}
         self.peers: set[str] = set()  # liveliness tokens seen alive, "role/id"
         self.stopping, self.loop_started = False, cast(float | None, None)
         self.joining, self.stall = Deadline(cfg.clock.startup_timeout_s), Deadline(0.0)
@@ -81,12 +91,23 @@ class WorldProcess:
                 self.barrier.on_done(msg)
         elif item.topic == "ready":
             msg = self.codec.decode(Ready, item.payload)
-            if isinstance(msg, Ready) and msg.role == "supervisor":
+            if isinstance(msg, Ready) and msg.config != self.say.digest:
+                self._refuse(msg)
+            elif isinstance(msg, Ready) and msg.role == "supervisor":
                 self.sup.on_ready(self.barrier if self.phase in (CMDS, DONE) else None)
             elif isinstance(msg, Ready):
                 self.roster.on_ready(msg.id, msg.host)
         elif item.topic == "alive":
             self._on_token(item)
+
+    def _refuse(self, msg: Ready) -> None:
+        """A READY from a process whose shared config is not the run's: never admitted."""
+        who = "supervisor" if msg.role == "supervisor" else f"agent {msg.id}"
+        if self.refused.get(who) != msg.config:
+            log.error("%s refused: its config digest %s is not the run's %s (it names the "
+                      "differing keys in its own log)", who, msg.config or "(none)",
+                      self.say.digest)
+        self.refused[who] = msg.config
 
     def _on_cmd(self, msg: object, payload: bytes) -> None:
         if isinstance(msg, Cmd) and self.phase in (CMDS, DONE) and self.barrier.on_cmd(
@@ -143,12 +164,10 @@ class WorldProcess:
 
     def idle(self, timed_out: bool) -> None:
         """Timers: join hellos and timeout, stall warnings, the supervisor's restart wait."""
+        self.served.serve()
         if self.phase == JOIN:
             if self.joining.expired():
-                missing = sorted(set(range(self.n)) - self.roster.pending)
-                who = ["supervisor"] * (not self.sup.ready) + [f"agent {r}" for r in missing]
-                raise StartupError(f"not joined within {self.cfg.clock.startup_timeout_s} s: "
-                                   + ", ".join(who))
+                raise self._startup_error()
             self.say.hello(time.monotonic(), running=False)
         elif self.phase in (CMDS, DONE):
             if not self.sup.alive or self.sup.need_resync:
@@ -160,6 +179,27 @@ class WorldProcess:
                 self.stall = Deadline(self.cfg.clock.message_timeout_s)
                 self.sup.stalled(self.barrier)
             self.sup.check(self.barrier)
+
+    def _startup_error(self) -> StartupError:
+        """Who did not join by the startup timeout, and who was refused, as an error."""
+        limit = self.cfg.clock.startup_timeout_s
+        missing = sorted(set(range(self.n)) - self.roster.pending)
+        facts: dict[str, object] = {
+            "timeout_s": limit, "supervisor_ready": self.sup.ready, "agents_missing": missing,
+            "agents_joined": sorted(self.roster.pending), "refused": dict(self.refused),
+            "config_queries": self.served.served}
+        parts = []
+        if not self.sup.ready:
+            parts.append("the supervisor never said READY")
+        if missing:
+            head = "no agent joined" if len(missing) == self.n else "not every agent joined"
+            parts.append(f"{head} within {limit:g} s: agent "
+                         f"{', '.join(map(str, missing))} missing")
+        if self.refused:
+            parts.append("refused for a config that is not the run's: "
+                         + ", ".join(sorted(self.refused)))
+        self.startup = facts
+        return StartupError("; ".join(parts) or f"not joined within {limit:g} s", facts)
 
     def wait_s(self) -> float:
         """How long the shell may block for the next sample before the timers need it."""
@@ -232,7 +272,9 @@ def finish(proc: WorldProcess, out: Path, wall_time_s: float) -> None:
         "inbox_max": proc.node.max_backlog, "bundled_hosts": proc.roster.bundled_hosts(),
         "invalid": proc.codec.invalid, "timing": tk.timing.summary(),
         "loop_wall_s": (time.monotonic() - proc.loop_started) if proc.loop_started else 0.0,
+        "startup": proc.startup,
     })
+    proc.served.close()
 
 
 def linger(proc: WorldProcess, timeout: float) -> None:

@@ -173,6 +173,8 @@ def check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> Config:
     if args.secure and not (Path(args.secure) / "world.json5").is_file():
         parser.error(f"--secure {args.secure}: no world.json5 there; make the folder with "
                      "'python -m rant.security generate --robots N --out DIR'")
+    if args.secure:
+        secure_listen(args, parser)
     if args.listen:
         try:
             Topology.from_listen(args.listen)
@@ -180,6 +182,31 @@ def check(args: argparse.Namespace, parser: argparse.ArgumentParser) -> Config:
             parser.error(f"--listen {args.listen}: {exc}")
     cfg = load_or_error(parser, args.config, labelled_overrides(args), args.preset)
     return resolve(cfg, args.radio_loss)
+
+
+def secure_listen(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Under ``--secure DIR`` with a TLS set (its ``manifest.json`` says so), listen on TLS:
+    two free loopback ports unless ``--listen`` says where, and a ``tcp/`` one is refused
+    (every role of a TLS set speaks TLS only)."""
+    import json
+
+    from rant.launch.launcher import free_endpoint_pair
+
+    path = Path(args.secure) / "manifest.json"
+    try:
+        tls = bool(json.loads(path.read_text()).get("tls"))
+    except (OSError, ValueError, AttributeError) as exc:
+        parser.error(f"--secure {args.secure}: cannot read {path} ({exc}); make the folder "
+                     "with 'python -m rant.security generate --robots N --out DIR'")
+    proto = (args.listen or "").partition("/")[0]
+    if tls and args.listen and proto != "tls":
+        parser.error(f"--listen {args.listen}: the set in {args.secure} is TLS (every role "
+                     "speaks TLS only): use tls/HOST:PORT, or leave --listen out")
+    if not tls and proto == "tls":
+        parser.error(f"--listen {args.listen}: the set in {args.secure} has no TLS "
+                     "certificates: use tcp/HOST:PORT, or make it with generate --tls")
+    if tls and not args.listen:
+        args.listen = free_endpoint_pair("tls")
 
 
 def run_parsed(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:

@@ -9,6 +9,8 @@ raises :class:`ConfigError` naming the key and the file it came from.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import re
 import tomllib
@@ -61,6 +63,8 @@ class ClockSection:
     launcher_poll_s: float
     progress_line_s: float
     one_process_idle_s: float
+    config_query_s: float
+    join_notice_s: float
 
 
 @dataclass(frozen=True)
@@ -537,7 +541,8 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
     if cfg.clock.realtime_factor <= 0:
         fail("clock.realtime_factor", "must be positive")
     for key in ("rejoin_hello_period_s", "ready_repeat_s", "progress_period_s", "poll_s",
-                "world_poll_s", "launcher_poll_s", "progress_line_s"):
+                "world_poll_s", "launcher_poll_s", "progress_line_s", "config_query_s",
+                "join_notice_s"):
         if getattr(cfg.clock, key) <= 0:
             fail(f"clock.{key}", "must be positive")
     for key in ("stop_grace_s", "kill_grace_s", "stop_linger_s"):
@@ -585,4 +590,77 @@ def config_from_dict(data: dict[str, Any], source: str = "dict") -> Config:
     """Build a Config from a complete nested dict (as written by :meth:`Config.to_dict`)."""
     cfg = typing.cast(Config, _build(Config, data, "", {"": source}))
     _check(cfg, {})
+    return cfg
+
+
+# ------------------------------------------------------------------- the handshake's digest
+
+# Keys that may differ between the processes of one run: where a process writes and how it
+# reaches the network (paths and links of its own host), how robots are packed into
+# processes (results are identical by design, tests/test_oneprocess.py), the wall-clock
+# patience of each process's own loop (never simulated time, never results), and the
+# report statistics a run does not read. Every other key must be the world's, or the run
+# is not the one its seed and config name; a key added to the schema is checked unless it
+# is listed here.
+PER_PROCESS_KEYS = frozenset({
+    "run.out", "run.agents_per_process", "run.deployment",
+    "transport.*",
+    "clock.startup_timeout_s", "clock.message_timeout_s", "clock.hello_period_s",
+    "clock.rejoin_hello_period_s", "clock.ready_repeat_s", "clock.progress_period_s",
+    "clock.poll_s", "clock.world_poll_s", "clock.launcher_poll_s", "clock.progress_line_s",
+    "clock.one_process_idle_s", "clock.config_query_s", "clock.join_notice_s",
+    "faults.supervisor_restart_timeout_s", "faults.supervisor_restarts",
+    "faults.reconnect_timeout_s", "faults.stop_grace_s", "faults.kill_grace_s",
+    "faults.stop_linger_s",
+    "experiments.*",
+})
+
+
+def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _shared(key: str) -> bool:
+    """True for a key every process of a run must agree on (not in PER_PROCESS_KEYS)."""
+    return key not in PER_PROCESS_KEYS and f"{key.split('.')[0]}.*" not in PER_PROCESS_KEYS
+
+
+def shared_values(cfg: Config) -> dict[str, Any]:
+    """The config's keys that every process of a run must share, flat (``run.seed``)."""
+    return {k: v for k, v in _flat(cfg.to_dict()).items() if _shared(k)}
+
+
+def config_digest(cfg: Config) -> str:
+    """A short digest of :func:`shared_values`, carried by HELLO and READY (16 hex)."""
+    text = json.dumps(shared_values(cfg), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def config_diff(ours: Config, theirs: Config) -> list[str]:
+    """The shared keys whose values differ between two configs, sorted (``run.seed``)."""
+    a, b = shared_values(ours), shared_values(theirs)
+    return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+
+
+def config_from_toml(text: str, overrides: typing.Sequence[str] = (),
+                     source: str = "the run's config") -> Config:
+    """Load a config from TOML text (as :meth:`Config.to_toml` writes it), then overrides."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    base = default_dict()
+    origin: dict[str, str] = {}
+    _merge(base, data, source, "", origin)
+    for item in overrides:
+        keys, value = parse_override(item)
+        _merge(base, _nest(keys, value), f"override '{item}'", "", origin)
+    cfg = typing.cast(Config, _build(Config, base, "", origin))
+    _check(cfg, origin)
     return cfg

@@ -13,6 +13,8 @@ One function per key so no process spells a key by hand. The tree:
 - ``env`` — weather state; ``progress`` — run progress for the launcher
 - ``alive/<role>/<k>`` — liveliness tokens
 - ``supervisor/maps`` — the shared maps every snapshot period (observers only)
+- ``config`` — the world's queryable: the run's resolved config TOML and run id, so an
+  agent started with ``--connect`` alone learns the run (``rant/*/config`` finds the runs)
 """
 
 from __future__ import annotations
@@ -94,6 +96,10 @@ class Keys:
         """Supervisor -> observers: MAPS snapshots of the shared maps (live viewer)."""
         return f"{self.root}/supervisor/maps"
 
+    def config(self) -> str:
+        """World's queryable: the run's resolved config (agents fetch it to join)."""
+        return f"{self.root}/config"
+
     def alive(self, role: str, ident: int | str = 0) -> str:
         """Liveliness token of a process."""
         return f"{self.root}/alive/{role}/{ident}"
@@ -137,6 +143,17 @@ class Keys:
         if _robot_chunk(chunk):
             return int(chunk)
         return -1 if per_robot else None
+
+
+CONFIG_ANY = "rant/*/config"  # every run's config queryable (an agent looking for its run)
+
+
+def run_of_config_key(key: str) -> str | None:
+    """The run id of a key made by :meth:`Keys.config`, or None for any other key."""
+    parts = key.split("/")
+    if len(parts) == 3 and parts[0] == "rant" and parts[2] == "config" and parts[1]:
+        return parts[1]
+    return None
 
 
 def _robot_chunk(chunk: str) -> bool:

@@ -29,6 +29,8 @@ RobotId = Annotated[int, Meta(ge=0, le=100_000)]
 Count = Annotated[int, Meta(ge=0, le=1_000_000)]
 Text = Annotated[str, Meta(max_length=64)]
 Reading = Annotated[float, Meta(ge=0.0, le=1e5)]  # IR counts
+# rant.core.config.config_digest: 16 lowercase hex; "" only from a process that sends none
+Digest = Annotated[str, Meta(max_length=16, pattern="^[0-9a-f]*$")]
 
 IR_SENSORS = 16
 Mode = Literal["EXPLORE", "BLOB", "RECOVER", "UNSTUCK", "IDLE"]  # a robot's FSM mode
@@ -87,6 +89,7 @@ class Hello(_Msg, tag="HELLO", frozen=True):
 
     role: Literal["world", "supervisor"]
     robots: Count
+    config: Digest = ""  # digest of the sender's shared config keys (the handshake's check)
 
 
 class Ready(_Msg, tag="READY", frozen=True):
@@ -97,6 +100,16 @@ class Ready(_Msg, tag="READY", frozen=True):
     # The lowest robot id of the agent's process when it hosts several robots (their body
     # link is bundled on host/<host>/...), -1 for a process of its own.
     host: Annotated[int, Meta(ge=-1, le=100_000)] = -1
+    # Digest of the sender's shared config keys: the world admits only its own digest.
+    config: Digest = ""
+
+
+class RunConfig(_Msg, tag="RUN_CONFIG", frozen=True):
+    """World -> a querying agent (``rant/<run>/config``): the run's resolved config."""
+
+    run_id: Text
+    toml: Annotated[str, Meta(max_length=1_000_000)]  # Config.to_toml() of the world
+    config: Digest  # its digest, so the agent can check what it loaded
 
 
 class TickStart(_Msg, tag="TICK", frozen=True):

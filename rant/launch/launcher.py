@@ -32,6 +32,7 @@ from rant.net.topology import Topology
 from rant.net.transport import free_tcp_endpoint
 
 OBSERVER_POLL_S = 0.05  # s (wall) ; how often the launcher looks for the observer's listener
+PORT_PAIR_TRIES = 50  # draws of a free port whose successor is free too, before giving up
 
 
 class LaunchError(RuntimeError):
@@ -77,6 +78,8 @@ class Mission:
     children: list[Child] = field(default_factory=list)
     supervisor_flags: list[str] = field(default_factory=list)
     supervisor_restarts: list[dict[str, Any]] = field(default_factory=list)
+    started: bool = False  # the world's first PROGRESS was heard: the run is going
+    agent_hint: str = ""  # how to start the agents by hand (--no-agents), for start errors
 
     def spawn(self, name: str, module: str, extra: Sequence[str], again: bool = False) -> Child:
         """Start ``python -m module`` in its own session, output to logs/<name>.log.
@@ -234,7 +237,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             if item is not None:
                 msg = codec.decode(ProgressMsg, item.payload)
                 if isinstance(msg, ProgressMsg):
-                    started = True
+                    started = mission.started = True
                     progress.show(msg.tick, msg.total, msg.live, msg.hotspots,
                                   cfg.clock.period_s)
             if not started:
@@ -243,8 +246,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 for c in mission.children:
                     code = c.proc.poll()
                     if code is not None and code > 0 and c.name != "observer":
-                        raise LaunchError(
-                            f"{c.name} failed to start (exit code {code}); see {c.log}")
+                        raise LaunchError(start_failure(mission, c))
             if supervisor.proc.poll() not in (None, 0):
                 code = supervisor.proc.returncode
                 # A crash (signal or uncaught error) is restarted; a supervisor that left on
@@ -260,8 +262,114 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
         code = world.proc.returncode
+        if code not in (0, 130) and not started:
+            raise LaunchError(start_failure(mission, world))
         if code not in (0, 130):
             raise LaunchError(f"world exited with code {code}; see {world.log}")
+
+
+ROLE_OF_EXIT = {2: "refused its arguments or config", 3: "timed out joining",
+                4: "lost the world"}  # exit codes of the process shells (rant.net.flags, main)
+
+
+def last_error(log: Path, lines: int = 40) -> str:
+    """The last line of a child's log that says error (else its last line), trimmed."""
+    try:
+        tail = log.read_text(errors="replace").splitlines()[-lines:]
+    except OSError:
+        return ""
+    tail = [t.strip() for t in tail if t.strip()]
+    said = [t for t in tail if "error" in t.lower()]
+    return (said or tail or [""])[-1][:400]
+
+
+def start_failure(mission: Mission, child: Child) -> str:
+    """Why the run did not start, naming the role that is missing or failed and why.
+
+    The world's start-up timeout names every process that did not join (from the facts
+    it writes into ``proc/world.json``); any other child is named with its exit code and
+    the last error line of its log.
+    """
+    code = child.proc.returncode
+    if child.name in ("world", "mission") and code == 3:
+        facts = _world_startup(mission.out)
+        if facts:
+            return _missing(mission, facts, child)
+    why = last_error(child.log)
+    what = ROLE_OF_EXIT.get(code or 0, "failed")
+    return (f"{child.name} {what} before the run started (exit code {code})"
+            + (f": {why}" if why else "") + f"; see {child.log}")
+
+
+def _ticked(out: Path) -> bool:
+    """True if the world wrote that it ran at least one tick (``proc/world.json``)."""
+    try:
+        return int(json.loads((out / "proc" / "world.json").read_text()).get("ticks", 0)) > 0
+    except (OSError, ValueError, TypeError, AttributeError):
+        return False
+
+
+def _world_startup(out: Path) -> dict[str, Any]:
+    try:
+        data = json.loads((out / "proc" / "world.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    facts = data.get("startup") if isinstance(data, dict) else None
+    return facts if isinstance(facts, dict) else {}
+
+
+def _missing(mission: Mission, facts: dict[str, Any], world: Child) -> str:
+    """"no agent joined within 60 s: agent 0, 1 missing; start them with ..." and so on."""
+    limit = facts.get("timeout_s", mission.cfg.clock.startup_timeout_s)
+    missing = list(facts.get("agents_missing", []))
+    parts = []
+    if not facts.get("supervisor_ready", True):
+        sup = mission.get("supervisor")
+        why = last_error(sup.log) if sup is not None else ""
+        parts.append(f"the supervisor never joined within {limit:g} s"
+                     + (f" ({why})" if why else "")
+                     + (f"; see {sup.log}" if sup is not None else ""))
+    if missing:
+        head = ("no agent joined" if len(missing) == mission.cfg.run.robots
+                else "not every agent joined")
+        where = (f"start them with: {mission.agent_hint}" if mission.agent_hint
+                 else f"see {mission.out / 'logs'}/agent-*.log")
+        parts.append(f"{head} within {limit:g} s: agent {', '.join(map(str, missing))} "
+                     f"missing; {where}")
+    refused = facts.get("refused") or {}
+    if refused:
+        parts.append("refused for a config that is not the run's (their logs name the "
+                     f"differing keys): {', '.join(sorted(refused))}")
+    return "; ".join(parts) or f"not every process joined; see {world.log}"
+
+
+def free_endpoint_pair(proto: str = "tcp", host: str = "127.0.0.1") -> str:
+    """``proto/host:P`` with ports P and P+1 free a moment ago (world, supervisor: the
+    layout :meth:`rant.net.topology.Topology.from_listen` makes)."""
+    import socket
+
+    for _ in range(PORT_PAIR_TRIES):
+        with socket.socket() as a, socket.socket() as b:
+            a.bind((host, 0))
+            port = a.getsockname()[1]
+            try:
+                b.bind((host, port + 1))
+            except OSError:
+                continue
+            return f"{proto}/{host}:{port}"
+    raise LaunchError(f"no two adjacent free ports on {host}")
+
+
+def agent_command(cfg: Config, topo: Topology) -> str:
+    """The command that starts agent K on any host: endpoints only, the config comes from
+    the world (``rant/<run>/config``); with a credential set, the agent's own file."""
+    from rant.net.transport import zenoh_config_path
+
+    words = ["python -m agent --robot-id K", "--connect", topo.world, "--connect",
+             topo.supervisor]
+    if cfg.transport.zenoh_config:
+        words += ["--zenoh-config", zenoh_config_path(cfg.transport, "agent-K")]
+    return " ".join(words)
 
 
 def spawn_observer(mission: Mission, listeners: Sequence[str], extra_connect: Sequence[str],
@@ -307,10 +415,11 @@ def _spawn_processes(mission: Mission, cfg: Config, topo: Topology,
     agent_flags = ["--connect", topo.world_local, "--connect", topo.supervisor_local,
                    *extra_connect, *to_observer]
     if no_agents:
-        remote = ["--connect", topo.world, "--connect", topo.supervisor]
+        mission.agent_hint = agent_command(cfg, topo)
         stream.write("world and supervisor are up; start each agent K (on any host, with"
-                     f" HOST for 0.0.0.0) with:\n  python -m agent --robot-id K "
-                     f"--config {mission.out / 'config.toml'} {' '.join(remote)}\n")
+                     f" HOST for 0.0.0.0) with:\n  {mission.agent_hint}\n"
+                     "(it fetches the run's config from the world; where several runs share "
+                     f"the network add --run-id {cfg.run.run_id})\n")
         stream.flush()
     else:
         per = cfg.run.agents_per_process
@@ -371,8 +480,10 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
 
     if recover(out):
         error = error or "world died: true trajectories recovered from its journal"
+    # A run that never started has nothing to evaluate: no "evaluation failed" after the
+    # start-up error that says what went wrong.
     results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error,
-                               evaluate=evaluate,
+                               evaluate=evaluate if mission.started or _ticked(out) else None,
                                supervisor_restarts=mission.supervisor_restarts)
     write_json_atomic(out / "results.json", results)
     write_json_atomic(out / "runtime.json", runtime_facts(out))

@@ -7,6 +7,8 @@ Writes one Zenoh json5 file per role into a folder that ``launch.py --secure DIR
   the two listeners (world, supervisor) check them against ``credentials.txt``;
 - an ``access_control`` block at the world and the supervisor, default deny, that lets
   each role exchange exactly the keys of :mod:`rant.core.keys` its process uses;
+- ``router.json5`` for a zenohd router that carries the run between sites: the same
+  credentials checked and the same rules enforced in the router (see ``router_grants``);
 - with ``--tls``: a throw-away local CA, one certificate per role (CN = role), mutual TLS,
   certificates inlined as base64 so a role's file is all a remote host needs.
 
@@ -41,6 +43,10 @@ SUB = "declare_subscriber"
 TOKEN = "liveliness_token"
 LSUB = "declare_liveliness_subscriber"
 LQUERY = "liveliness_query"
+QUERY = "query"
+QUERYABLE = "declare_queryable"
+REPLY = "reply"
+ROUTER = "router"  # a zenohd router's role: router.json5, its password, its certificate
 
 Grants = dict[str, list[str]]  # ACL message kind -> key expressions (relative to the root)
 
@@ -97,12 +103,15 @@ def world_grants(k: Keys, robots: int) -> dict[str, Flows]:
     }
     for r in range(robots):
         watch = [k.alive("world"), k.alive("supervisor")]
+        # The run's config (rant.net.runconfig): an agent may ask for it, nothing else.
         out[agent_role(r)] = Flows(
             ingress={PUT: [k.cmd(r), k.ready("agent", r)], SUB: _agent_subscriptions(k, r),
-                     TOKEN: [k.alive("agent", r)], LSUB: watch, LQUERY: watch},
+                     TOKEN: [k.alive("agent", r)], LSUB: watch, LQUERY: watch,
+                     QUERY: [k.config()]},
             egress={PUT: [k.sensors(r), k.hello("world"), k.stop()],
                     SUB: [k.cmd("*"), f"{k.root}/clock/ready/**"],
-                    TOKEN: [k.alive("world")], LSUB: [alive], LQUERY: [alive]})
+                    TOKEN: [k.alive("world")], LSUB: [alive], LQUERY: [alive],
+                    QUERYABLE: [k.config()], REPLY: [k.config()]})
     return out
 
 
@@ -129,6 +138,45 @@ def supervisor_grants(k: Keys, robots: int) -> dict[str, Flows]:
                     SUB: [k.cmd("*"), k.radio_up("*")],
                     TOKEN: [k.alive("supervisor")], LSUB: [alive], LQUERY: [alive]})
     return out
+
+
+def _union(into: Grants, more: Grants) -> None:
+    for message, keys in more.items():
+        into[message] = sorted({*into.get(message, []), *keys})
+
+
+def router_grants(k: Keys, robots: int) -> dict[str, Flows]:
+    """Remote role -> allowed flows at a zenohd router that carries the whole run.
+
+    A role may send the router what it may send either listener, and what a listener may
+    send any role; it may receive what either listener may send it, and (a listener) what
+    any role may send it. So the router enforces the listeners' rules on every link.
+    """
+    listeners = {"world": world_grants(k, robots), "supervisor": supervisor_grants(k, robots)}
+    out: dict[str, Flows] = {}
+    for role in roles(robots):
+        flows = Flows()
+        for name, grants in listeners.items():
+            if role in grants:
+                _union(flows.ingress, grants[role].ingress)
+                _union(flows.egress, grants[role].egress)
+            if role == name:
+                for other in grants.values():
+                    _union(flows.ingress, other.egress)
+                    _union(flows.egress, other.ingress)
+        out[role] = flows
+    return out
+
+
+def _via_router(k: Keys, robots: int, grants: dict[str, Flows]) -> Flows:
+    """What a listener lets a router's link carry: every agent's and the observer's flows
+    (the router checks each of them per agent; the listener cannot tell them apart)."""
+    flows = Flows()
+    for role, f in grants.items():
+        if role == "observer" or role.startswith("agent-"):
+            _union(flows.ingress, f.ingress)
+            _union(flows.egress, f.egress)
+    return flows
 
 
 def _absolute(root: str, key: str) -> str:
@@ -233,7 +281,8 @@ def _zid() -> str:
 
 
 def role_config(role: str, passwords: dict[str, str], robots: int, root: str,
-                credentials: Path, world_zid: str, tls: Tls | None) -> dict[str, Any]:
+                credentials: Path, world_zid: str, tls: Tls | None,
+                router_zid: str = "") -> dict[str, Any]:
     """The json5 document (plain JSON) of ``role``."""
     usrpwd: dict[str, Any] = {"user": role, "password": passwords[role]}
     conf: dict[str, Any] = {
@@ -244,20 +293,25 @@ def role_config(role: str, passwords: dict[str, str], robots: int, root: str,
     }
     if role == "world":
         conf["id"] = world_zid  # the supervisor recognises its outbound link by it
+    if role == ROUTER:
+        conf["id"] = router_zid  # the listeners recognise the router's link by it
+        conf["mode"] = "router"
+        # zenohd listens where agents can reach it; edit the address, keep the protocol.
+        conf["listen"] = {"endpoints": [f"{'tls' if tls is not None else 'tcp'}/0.0.0.0:7447"]}
     if tls is not None:
         cert, key = tls.certs[role]
         link: dict[str, Any] = {"root_ca_certificate_base64": tls.ca, "enable_mtls": True,
                                 "verify_name_on_connect": True,
                                 "connect_certificate_base64": cert,
                                 "connect_private_key_base64": key}
-        if role in LISTENERS:
+        if role in (*LISTENERS, ROUTER):
             link |= {"listen_certificate_base64": cert, "listen_private_key_base64": key}
         conf["transport"]["link"] = {"protocols": ["tls"], "tls": link}
-    if role in LISTENERS:
+    if role in (*LISTENERS, ROUTER):
         usrpwd["dictionary_file"] = str(credentials)
         k = _keys(root)
         subjects: dict[str, dict[str, Any]] = {}
-        for other in roles(robots):
+        for other in [*roles(robots), ROUTER]:
             subjects[other] = {"usernames": [other]}
             if tls is not None:
                 subjects[other]["cert_common_names"] = [other]
@@ -266,7 +320,16 @@ def role_config(role: str, passwords: dict[str, str], robots: int, root: str,
         # by its pinned Zenoh id without (a limit: see docs/multihost.md).
         subjects["world"] = ({"cert_common_names": ["world"]} if tls is not None
                              else {"zids": [world_zid]})
-        grants = world_grants(k, robots) if role == "world" else supervisor_grants(k, robots)
+        # The same holds for a listener's link to a router it dialled.
+        subjects[ROUTER] = ({"cert_common_names": [ROUTER]} if tls is not None
+                            else {"zids": [router_zid]})
+        if role == ROUTER:
+            subjects["world"] = {"usernames": ["world"], **(
+                {"cert_common_names": ["world"]} if tls is not None else {})}
+            grants = router_grants(k, robots)
+        else:
+            grants = world_grants(k, robots) if role == "world" else supervisor_grants(k, robots)
+            grants[ROUTER] = _via_router(k, robots, grants)
         conf["access_control"] = access_control(grants, subjects, root)
     return conf
 
@@ -284,15 +347,16 @@ def generate(out: Path, robots: int, *, tls: bool = False, run_id: str | None = 
     out = out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     out.chmod(0o700)
-    names = roles(robots)
+    names = [*roles(robots), ROUTER]
     passwords = {name: secrets.token_urlsafe(24) for name in names}
     credentials = out / CREDENTIALS
     _write_secret(credentials, "".join(f"{n}:{passwords[n]}\n" for n in names))
     material = make_tls(names, hosts, days) if tls else None
-    world_zid = _zid()
+    world_zid, router_zid = _zid(), _zid()
     written = [credentials]
     for name in names:
-        conf = role_config(name, passwords, robots, root, credentials, world_zid, material)
+        conf = role_config(name, passwords, robots, root, credentials, world_zid, material,
+                           router_zid)
         path = out / f"{name}.json5"
         _write_secret(path, json.dumps(conf, indent=1) + "\n")
         written.append(path)
@@ -300,7 +364,8 @@ def generate(out: Path, robots: int, *, tls: bool = False, run_id: str | None = 
         (out / "ca.pem").write_bytes(base64.b64decode(material.ca))
         written.append(out / "ca.pem")
     manifest = {"robots": robots, "key_root": root, "tls": tls, "hosts": list(hosts),
-                "roles": names, "world_zid": world_zid}
+                "roles": names, "world_zid": world_zid, "router_zid": router_zid,
+                "router": f"{ROUTER}.json5"}
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
     return [*written, out / MANIFEST]
 
@@ -314,8 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--robots", type=int, required=True, help="team size N (agent-0..N-1)")
     g.add_argument("--out", required=True, metavar="DIR", help="folder to write (created)")
     g.add_argument("--tls", action="store_true",
-                   help="also mutual TLS with a local CA; then launch with "
-                        "--listen tls/HOST:PORT")
+                   help="also mutual TLS with a local CA (launch.py --secure DIR then "
+                        "listens on TLS by itself)")
     g.add_argument("--run-id", help="pin every rule to rant/<run_id>/ (default: rant/*/)")
     g.add_argument("--host", action="append", default=[], metavar="NAME_OR_IP",
                    help="extra name or address the certificates are valid for (the host "
@@ -350,7 +415,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 1
     print(f"wrote {len(paths)} files to {out.resolve()}; run: python launch.py --secure {out}"
-          + (" --listen tls/127.0.0.1:PORT" if args.tls else ""))
+          f" (a zenohd router between sites: zenohd -c {out.resolve() / 'router.json5'}, "
+          "see docs/multihost.md)")
     return 0
 
 
