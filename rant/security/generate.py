@@ -226,9 +226,9 @@ def make_tls(role_names: Iterable[str], hosts: Sequence[str], days: int) -> Tls:
         from cryptography.hazmat.primitives import hashes, serialization
         from cryptography.hazmat.primitives.asymmetric import ec
         from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
-    except ImportError as exc:  # pragma: no cover - cryptography ships with the test extra
-        raise RuntimeError("--tls needs the 'cryptography' package: pip install -e "
-                           "'.[test]' or pip install cryptography") from exc
+    except ImportError as exc:  # pragma: no cover - a main dependency (pyproject.toml)
+        raise RuntimeError("--tls needs the 'cryptography' package (a dependency of RANT: "
+                           "python -m pip install -e . installs it)") from exc
 
     now = datetime.datetime.now(datetime.UTC)
     start, end = now - datetime.timedelta(hours=1), now + datetime.timedelta(days=days)
