@@ -11,7 +11,9 @@ import json
 import signal
 import subprocess
 import sys
+import threading
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import psutil
@@ -404,13 +406,85 @@ def test_without_access_control_the_same_forged_stop_ends_the_supervisor(
 
 @pytest.mark.slow
 def test_tls_mission_completes(tls_dir: Path, tmp_path: Path) -> None:
-    port, total = free_port_pair(), 300
-    proc = launch(tmp_path, "--secure", str(tls_dir), "--listen", f"tls/127.0.0.1:{port}",
-                  "--robots", "2", "--duration", str(total * 0.032), "--run-id", "tls1",
-                  "--weather", "rain")
+    # No --listen: launch.py reads the set's manifest and listens on TLS by itself.
+    total = 300
+    proc = launch(tmp_path, "--secure", str(tls_dir), "--robots", "2", "--duration",
+                  str(total * 0.032), "--run-id", "tls1", "--weather", "rain")
     assert finish(proc, timeout=120) == 0, (tmp_path / "launch.log").read_text()
     res = results(tmp_path)
     assert res["stop_reason"] == "time_limit" and res["ticks"] == total
     assert res["robots_lost"] == [] and res["messages"]["lost_in_transit"] == 0
     assert res["messages"]["dropped"] > 0
     assert all(v["invalid"] == 0 for v in res["messages"]["per_process"].values())
+    assert json.loads((tmp_path / "endpoints.json").read_text())["world"].startswith("tls/")
+
+
+# --- the run's config over Zenoh (issue 17) --------------------------------------------------
+
+def _serve(session: zenoh.Session, keys: list[str]) -> tuple[threading.Event, threading.Thread]:
+    """Answer queries on ``keys`` from ``session`` on a thread (the world's idle)."""
+    from rant.core.messages import RunConfig
+
+    qs = [session.declare_queryable(key, zenoh.handlers.FifoChannel(16)) for key in keys]
+    payload = encode(RunConfig(run_id="acl", toml="x = 1", config=""))
+    done = threading.Event()
+
+    def pump() -> None:
+        while not done.is_set():
+            for key, q in zip(keys, qs, strict=True):
+                while (query := q.try_recv()) is not None:
+                    query.reply(key, payload)
+            done.wait(0.005)
+
+    t = threading.Thread(target=pump, daemon=True)
+    t.start()
+    return done, t
+
+
+def _answers(session: zenoh.Session, selector: str, tries: int = 20) -> int:
+    """Replies to ``selector`` (asked up to ``tries`` times until one comes)."""
+    for _ in range(tries):
+        got = sum(r.ok is not None for r in session.get(selector, timeout=0.3))
+        if got:
+            return got
+    return 0
+
+
+def test_an_agent_may_query_the_runs_config_and_nothing_else(plain_dir: Path) -> None:
+    ep = f"tcp/127.0.0.1:{free_port_pair()}"
+    k = Keys("acl")
+    with node(plain_dir, "world", ep) as world, node(plain_dir, "agent-0", None, (ep,)) as a:
+        done, t = _serve(world.session, [k.config(), k.progress()])
+        try:
+            assert _answers(a.session, k.config()) == 1
+            assert _answers(a.session, "rant/*/config") == 1  # the form an agent asks first
+            assert _answers(a.session, k.progress(), tries=3) == 0  # denied by the ACL
+        finally:
+            done.set()
+            t.join(5)
+
+
+def test_the_generated_router_carries_the_config_query_between_world_and_agent(
+        plain_dir: Path, tmp_path: Path) -> None:
+    """router.json5 opened as a router session in this process: world (a peer) and agent-0
+    (a client: Zenoh 1.10 routes nothing between two peers through a router, measured) dial
+    it only, no link between them; the agent fetches the config through it, and the
+    router's own ACL refuses the agent's query for any other key."""
+    port = free_port_pair()
+    conf = json.loads((plain_dir / "router.json5").read_text())
+    conf["listen"]["endpoints"] = [f"tcp/127.0.0.1:{port}"]
+    path = tmp_path / "router.json5"
+    path.write_text(json.dumps(conf))
+    ep = f"tcp/127.0.0.1:{port}"
+    k = Keys("acl")
+    with zenoh.open(zenoh.Config.from_file(str(path))), \
+            node(plain_dir, "world", None, (ep,)) as world, \
+            Node(make_config(replace(transport(plain_dir), mode="client"), [], (ep,),
+                             "agent-0")) as a:
+        done, t = _serve(world.session, [k.config(), k.progress()])
+        try:
+            assert _answers(a.session, k.config()) == 1
+            assert _answers(a.session, k.progress(), tries=3) == 0
+        finally:
+            done.set()
+            t.join(5)
