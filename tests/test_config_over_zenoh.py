@@ -331,3 +331,47 @@ def test_no_agent_names_the_missing_agents_and_skips_evaluation(tmp_path: Path) 
     assert "world failed to start" not in text and "evaluation failed" not in text
     res = results(tmp_path)
     assert "no agent joined" in res["error"] and res.get("evaluation_error") is None
+
+
+# --- start-up errors and --secure (no mission) ----------------------------------------------
+
+
+def test_missing_agents_are_named_with_the_command_that_starts_them(tmp_path: Path) -> None:
+    from rant.launch.launcher import Mission, _missing, agent_command
+    from rant.net.topology import Topology
+
+    cfg = load_config(overrides=["run.robots=3", "run.run_id=m",
+                                 'transport.zenoh_config="/s/{role}.json5"'])
+    mission = Mission(cfg, tmp_path)
+    mission.agent_hint = agent_command(cfg, Topology.from_listen("tls/0.0.0.0:7447"))
+    assert mission.agent_hint == ("python -m agent --robot-id K --connect tls/0.0.0.0:7447 "
+                                  "--connect tls/0.0.0.0:7448 --zenoh-config /s/agent-K.json5")
+    facts = {"timeout_s": 60.0, "supervisor_ready": True, "agents_missing": [0, 1, 2],
+             "refused": {}}
+    text = _missing(mission, facts, None)  # type: ignore[arg-type]
+    assert text == ("no agent joined within 60 s: agent 0, 1, 2 missing; start them with: "
+                    + mission.agent_hint)
+    some = _missing(mission, {**facts, "agents_missing": [2], "refused": {"agent 2": "ab"}},
+                    None)  # type: ignore[arg-type]
+    assert some.startswith("not every agent joined within 60 s: agent 2 missing")
+    assert "refused for a config that is not the run's" in some and "agent 2" in some
+
+
+@pytest.mark.parametrize("tls", [True, False])
+def test_secure_picks_tls_endpoints_from_the_manifest(tmp_path: Path, tls: bool) -> None:
+    from rant.app.launch_cmd import build_parser, check
+    from rant.security.generate import main as generate
+
+    out = tmp_path / "s"
+    assert generate(["generate", "--robots", "1", "--out", str(out), *(["--tls"] * tls)]) == 0
+    parser = build_parser()
+    args = parser.parse_args(["--secure", str(out), "--robots", "1", "--out",
+                              str(tmp_path / "run")])
+    check(args, parser)
+    assert (args.listen or "").startswith("tls/127.0.0.1:") == tls
+    assert (args.listen is None) == (not tls)
+    wrong = "tcp/127.0.0.1:7447" if tls else "tls/127.0.0.1:7447"
+    args = parser.parse_args(["--secure", str(out), "--listen", wrong])
+    with pytest.raises(SystemExit) as exc:
+        check(args, parser)
+    assert exc.value.code == 2

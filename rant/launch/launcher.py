@@ -246,6 +246,13 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 for c in mission.children:
                     code = c.proc.poll()
                     if code is not None and code > 0 and c.name != "observer":
+                        if code == 3 and c is not world and world.alive():
+                            # Everyone times out together: the world's account names who
+                            # was missing, so give it the time it takes to write it.
+                            with contextlib.suppress(subprocess.TimeoutExpired):
+                                world.proc.wait(timeout=cfg.faults.stop_grace_s)
+                            if world.proc.returncode == 3:
+                                c = world
                         raise LaunchError(start_failure(mission, c))
             if supervisor.proc.poll() not in (None, 0):
                 code = supervisor.proc.returncode
