@@ -41,8 +41,8 @@ class ConfigServer:
         self.key = keys.config()
         self.payload = encode(RunConfig(run_id=run_id, toml=cfg.to_toml(),
                                         config=config_digest(cfg)))
-        self.queryable = session.declare_queryable(
-            self.key, zenoh.handlers.FifoChannel(CHANNEL_SIZE))
+        self.queryable: zenoh.Queryable[zenoh.handlers.Handler[zenoh.Query]] | None = (
+            session.declare_queryable(self.key, zenoh.handlers.FifoChannel(CHANNEL_SIZE)))
         self.served = 0
 
     def serve(self) -> int:
