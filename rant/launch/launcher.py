@@ -275,7 +275,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             raise LaunchError(f"world exited with code {code}; see {world.log}")
 
 
-ROLE_OF_EXIT = {2: "refused its arguments or config", 3: "timed out joining",
+ROLE_OF_EXIT = {2: "stopped on a config or argument error", 3: "timed out joining",
                 4: "lost the world"}  # exit codes of the process shells (rant.net.flags, main)
 
 
