@@ -120,12 +120,14 @@ def run_remote_mission(links: list[Link], out: Path, args: list[str],
         start_new_session=True)
     agents: list[subprocess.Popen[bytes]] = []
     try:
-        config = wait_line(launch, r"--config (\S+)", 30.0).group(1)
+        # The printed command has endpoints only: each agent fetches the run's config from
+        # the world over its veth link (rant.net.runconfig).
+        wait_line(launch, r"python -m agent --robot-id K --connect", 30.0)
         for k, ln in enumerate(links):
             log = open(out / f"agent-{k}-netns.log", "wb")  # noqa: SIM115 - closed below
             agents.append(subprocess.Popen(
                 ["ip", "netns", "exec", ln.ns, sys.executable, "-m", "agent", "--robot-id",
-                 str(k), "--config", config, "--connect", f"tcp/{ln.host_ip}:{port}",
+                 str(k), "--connect", f"tcp/{ln.host_ip}:{port}",
                  "--connect", f"tcp/{ln.host_ip}:{port + 1}"], cwd=ROOT, stdout=log,
                 stderr=subprocess.STDOUT, env={**os.environ, "RUST_LOG": "error"}))
             log.close()

@@ -303,9 +303,10 @@ def start_failure(mission: Mission, child: Child) -> str:
         if facts:
             return _missing(mission, facts, child)
     why = last_error(child.log)
-    what = ROLE_OF_EXIT.get(code or 0, "failed")
-    return (f"{child.name} {what} before the run started (exit code {code})"
-            + (f": {why}" if why else "") + f"; see {child.log}")
+    what = ROLE_OF_EXIT.get(code or 0)
+    return (f"{child.name} failed to start (exit code {code})"
+            + (f", {what}" if what else "") + (f": {why}" if why else "")
+            + f"; see {child.log}")
 
 
 def _ticked(out: Path) -> bool:
