@@ -314,7 +314,9 @@ def test_agents_join_by_connect_alone_and_a_seed_mismatch_is_refused(tmp_path: P
     for r in (0, 1):  # every agent's outputs are in the launching host's run folder
         assert (run / "proc" / f"agent-{r}.json").is_file()
         assert any((run / f"agent_{r}").iterdir())
-    assert not any(elsewhere.glob("runs")), "an agent wrote under its own folder"
+    # (the refused agent made runs/cfg17/ there for its own run.out, and wrote nothing in it)
+    assert not list(elsewhere.glob("runs/*/agent_*")), "an agent wrote under its own folder"
+    assert not list(elsewhere.glob("runs/*/proc/*"))
     printed = (run / "launch.log").read_text()
     assert "python -m agent --robot-id K --connect" in printed and "--config" not in printed
 
