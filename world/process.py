@@ -28,16 +28,13 @@ from rant.net.radio import Counters, write_stats
 from rant.net.reactor import serve
 from rant.net.roster import Roster
 from rant.net.transport import Deadline, Inbound, Node, make_config
+from world.admission import Admission, StartupError
 from world.announce import Announcer
 from world.supervisor_link import SupervisorLostError, SupervisorWatch
 from world.ticker import Ticker
 
 log = logging.getLogger("rant.world")
 JOIN, START, CMDS, DONE, OVER = range(5)  # phases of the world's reactor
-
-
-class StartupError(RuntimeError):
-    """Not every process joined within the startup timeout."""
 
 
 class WorldProcess:
@@ -51,6 +48,7 @@ class WorldProcess:
         self.sup = SupervisorWatch(cfg, node.publisher(k.resync(), express=True))
         self.phase, self.barrier, self.stop_reason = JOIN, Barrier(0, set()), ""
         self.say = Announcer(cfg, node, k)
+        self.gate = Admission(cfg, node, k, self.say.digest)  # config served, READYs checked
         self.peers: set[str] = set()  # liveliness tokens seen alive, "role/id"
         self.stopping, self.loop_started = False, cast(float | None, None)
         self.joining, self.stall = Deadline(cfg.clock.startup_timeout_s), Deadline(0.0)
@@ -82,7 +80,9 @@ class WorldProcess:
                 self.barrier.on_done(msg)
         elif item.topic == "ready":
             msg = self.codec.decode(Ready, item.payload)
-            if isinstance(msg, Ready) and msg.role == "supervisor":
+            if isinstance(msg, Ready) and not self.gate.admits(msg):
+                pass  # a config that is not the run's: never admitted (logged once)
+            elif isinstance(msg, Ready) and msg.role == "supervisor":
                 self.sup.on_ready(self.barrier if self.phase in (CMDS, DONE) else None)
             elif isinstance(msg, Ready):
                 self.roster.on_ready(msg.id, msg.host)
@@ -144,12 +144,10 @@ class WorldProcess:
 
     def idle(self, timed_out: bool) -> None:
         """Timers: join hellos and timeout, stall warnings, the supervisor's restart wait."""
+        self.gate.serve()
         if self.phase == JOIN:
             if self.joining.expired():
-                missing = sorted(set(range(self.n)) - self.roster.pending)
-                who = ["supervisor"] * (not self.sup.ready) + [f"agent {r}" for r in missing]
-                raise StartupError(f"not joined within {self.cfg.clock.startup_timeout_s} s: "
-                                   + ", ".join(who))
+                raise self.gate.startup_error(self.n, self.roster.pending, self.sup.ready)
             self.say.hello(time.monotonic(), running=False)
         elif self.phase in (CMDS, DONE):
             if not self.sup.alive or self.sup.need_resync:
@@ -225,7 +223,9 @@ def finish(proc: WorldProcess, out: Path, wall_time_s: float) -> None:
         "inbox_max": proc.node.max_backlog, "bundled_hosts": proc.roster.bundled_hosts(),
         "invalid": proc.codec.invalid, "timing": tk.timing.summary(),
         "loop_wall_s": (time.monotonic() - proc.loop_started) if proc.loop_started else 0.0,
+        "startup": proc.gate.startup,
     })
+    proc.gate.close()
 
 
 def linger(proc: WorldProcess, timeout: float) -> None:

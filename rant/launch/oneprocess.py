@@ -34,7 +34,8 @@ from supervisor.checkpoint import Journal
 from supervisor.environment import write_environment_state
 from supervisor.process import SupervisorProcess, default_judge
 from supervisor.process import finish as finish_supervisor
-from world.process import OVER, StartupError, WorldProcess, default_sim
+from world.admission import StartupError
+from world.process import OVER, WorldProcess, default_sim
 from world.process import finish as finish_world
 from world.supervisor_link import SupervisorLostError
 
