@@ -48,6 +48,7 @@ class AgentCore:
         self.down: dict[int, list[Any]] = defaultdict(list)
         self.pending: dict[int, Sensors] = {}
         self.overdue: Deadline | None = None  # set while waiting for counted radio messages
+        self.sender_lost = False  # the supervisor's token went: what it had not sent never comes
         self.key_cmd = k.cmd(robot)
         self.key_up = k.radio_up(robot)
         self.outbox = outbox
@@ -97,10 +98,10 @@ class AgentCore:
                 return self.ready()
             return False
         if len(self.down.get(self.ticks - 1, ())) >= sensors.n_down:
-            self.overdue = None
+            self.overdue, self.sender_lost = None, False
             return True
         if self.overdue is None:
-            self.overdue = Deadline(self.cfg.clock.message_timeout_s)
+            self.overdue = Deadline(self.counted_wait_s())
         if self.overdue.expired():
             missing = sensors.n_down - len(self.down.get(self.ticks - 1, ()))
             self.counters.lost_in_transit += missing
@@ -109,6 +110,24 @@ class AgentCore:
             self.overdue = None
             return True
         return False
+
+    def counted_wait_s(self) -> float:
+        """How long to wait for counted radio-down messages before counting them lost.
+
+        A live supervisor may be stalled (paused, swapped out): ``faults.stall_timeout_s``,
+        so a stall changes nothing. Once its token has gone, messages it had not sent yet
+        never come: ``clock.message_timeout_s``.
+        """
+        return (self.cfg.clock.message_timeout_s if self.sender_lost
+                else self.cfg.faults.stall_timeout_s)
+
+    def supervisor_lost(self) -> None:
+        """The supervisor's token went: a wait for its messages shrinks to
+        ``clock.message_timeout_s`` (until a tick's messages all come again)."""
+        self.sender_lost = True
+        short = Deadline(self.cfg.clock.message_timeout_s)
+        if self.overdue is not None and short.end < self.overdue.end:
+            self.overdue = short
 
     def step(self, env: EnvState | None) -> None:
         """Step the mind on the complete tick and publish its outputs."""

@@ -68,6 +68,7 @@ class AgentHost:
         node.subscribe(k.stop(), "stop")
         node.subscribe(k.env(), "env")
         node.watch_alive(k.alive("world"))
+        node.watch_alive(k.alive("supervisor"), "salive")
         node.subscribe(f"{k.root}/clock/hello/*", "hello")
         for r in robots:
             node.declare_alive(k.alive("agent", r))
@@ -112,6 +113,10 @@ class AgentHost:
             msg = self.codec.decode(Stop, item.payload)
             if isinstance(msg, Stop):
                 self.stop = msg
+        elif topic == "salive":
+            if not item.alive:
+                for core in self.cores.values():
+                    core.supervisor_lost()
         elif topic == "alive":
             self.world_alive = item.alive
             if item.alive:
@@ -182,7 +187,8 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
     code = 0
     t0 = time.monotonic()
     name = ",".join(map(str, robots))
-    with Node(make_config(cfg.transport, listen, connect, f"agent-{robots[0]}")) as node:
+    with Node(make_config(cfg.transport, listen, connect, f"agent-{robots[0]}",
+                          cfg.faults.stall_timeout_s)) as node:
         host = AgentHost(cfg, robots, node, minds)
         try:
             host.run()

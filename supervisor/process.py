@@ -124,12 +124,23 @@ class SupervisorProcess:
             # and died before journaling it. Redo t silently from the journal's messages.
             self.finish(t, sorted(b.expected), publish=False)
             return True
-        self.radio_wait = self.radio_wait or Deadline(self.cfg.clock.message_timeout_s)
+        self.radio_wait = self.radio_wait or Deadline(self.radio_wait_s(t))
         if not b.commands_in() or (not b.radio_in() and not self.radio_wait.expired()):
             return False
         self.counters.lost_in_transit += sum(b.radio_missing().values())
         self.finish(t, sorted(b.expected), publish=True)
         return True
+
+    def radio_wait_s(self, t: int) -> float:
+        """How long tick ``t`` waits for counted radio-up messages before counting them lost.
+
+        A live sender may be stalled: ``faults.stall_timeout_s``. The tick a resumed
+        supervisor takes over may count messages the agents sent to the dead process,
+        which never come: ``clock.message_timeout_s``.
+        """
+        if self.resumed is not None and t <= self.resumed["resumed_at_tick"] + 1:
+            return self.cfg.clock.message_timeout_s
+        return self.cfg.faults.stall_timeout_s
 
     def finish(self, t: int, live: list[int], publish: bool) -> None:
         """Judge tick ``t``'s messages, answer them, close the tick (``publish`` False: replay)."""
@@ -206,7 +217,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     out, code, t0 = run_dir(cfg), 0, time.monotonic()
     write_environment_state(cfg, out)
     judge = (judge_factory or default_judge)(cfg)
-    with Node(make_config(cfg.transport, listen, connect, "supervisor")) as node:
+    with Node(make_config(cfg.transport, listen, connect, "supervisor",
+                          cfg.faults.stall_timeout_s)) as node:
         proc = SupervisorProcess(cfg, node, judge)
         if resume:
             recovery.resume(proc, recover(out))

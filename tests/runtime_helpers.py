@@ -29,7 +29,8 @@ class Observer:
         self.keys = Keys(run_id)
         self.codec = Codec(robots)
         cfg = load_config()
-        self.node = Node(make_config(cfg.transport, [self.endpoint], []))
+        self.node = Node(make_config(cfg.transport, [self.endpoint], [],
+                                     stall_timeout_s=cfg.faults.stall_timeout_s))
         self.node.subscribe(self.keys.progress(), "progress")
         self.node.watch_alive(self.keys.alive_any())
         self.tick = -1

@@ -194,7 +194,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     """Run the world for one mission; returns a process exit code."""
     out, t0 = run_dir(cfg), time.monotonic()
     sim = (sim_factory or default_sim)(cfg)
-    with Node(make_config(cfg.transport, listen, connect, "world")) as node:
+    with Node(make_config(cfg.transport, listen, connect, "world",
+                          cfg.faults.stall_timeout_s)) as node:
         proc = WorldProcess(cfg, node, sim)
         proc.ticker.truth.open_journal(out, cfg.run.robots)
         code = 0

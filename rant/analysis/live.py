@@ -386,7 +386,8 @@ def _zenoh_config(cfg: Config, listen: Sequence[str], connect: Sequence[str]) ->
     from rant.net.transport import make_config, zenoh_config_path
     from rant.security.generate import CREDENTIALS
 
-    conf = make_config(cfg.transport, listen, connect, "observer")
+    conf = make_config(cfg.transport, listen, connect, "observer",
+                       cfg.faults.stall_timeout_s)
     path = zenoh_config_path(cfg.transport, "observer")
     creds = Path(path).parent / CREDENTIALS if path else None
     if listen and creds is not None and creds.exists():

@@ -76,6 +76,7 @@ class TransportSection:
 
 @dataclass(frozen=True)
 class FaultsSection:
+    stall_timeout_s: float
     checkpoint_period_s: float
     supervisor_restart_timeout_s: float
     supervisor_restarts: int
@@ -528,6 +529,8 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
         fail("run.seed", "must be a non-negative integer")
     if cfg.run.run_id and not _RUN_ID_RE.match(cfg.run.run_id):
         fail("run.run_id", "may hold only letters, digits, '_', '-', '.' (1-64 characters)")
+    if cfg.faults.stall_timeout_s <= 0:
+        fail("faults.stall_timeout_s", "must be positive")
     if cfg.faults.checkpoint_period_s <= 0:
         fail("faults.checkpoint_period_s", "must be positive")
     if cfg.faults.supervisor_restarts < 0:

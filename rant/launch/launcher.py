@@ -222,7 +222,8 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
 
     keys = Keys(run_id(cfg))
     codec = Codec(cfg.run.robots)
-    with Node(make_config(cfg.transport, [], [topo.world_local], "observer")) as node:
+    with Node(make_config(cfg.transport, [], [topo.world_local], "observer",
+                          cfg.faults.stall_timeout_s)) as node:
         node.subscribe(keys.progress(), "progress")
         world = mission.get("world") or mission.get("mission")
         supervisor = mission.get("supervisor") or world
@@ -245,23 +246,47 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                     if code is not None and code > 0 and c.name != "observer":
                         raise LaunchError(
                             f"{c.name} failed to start (exit code {code}); see {c.log}")
-            if supervisor.proc.poll() not in (None, 0):
+            if supervisor is not world and supervisor.proc.poll() not in (None, 0):
+                # The policy is about the role, not the exit path: a supervisor that ends
+                # for any reason but a clean stop (exit 0 after STOP) while the world runs
+                # is restarted with --resume, whether it was killed, crashed, or left on
+                # purpose (world gone after a stall: 4; a stray SIGTERM: 130).
                 code = supervisor.proc.returncode
-                # A crash (signal or uncaught error) is restarted; a supervisor that left on
-                # purpose (world gone: 4, interrupted: 130) is not.
-                crashed = code < 0 or code == 1
                 if not world.alive():
                     break
-                if not started or not crashed or restarts >= cfg.faults.supervisor_restarts:
+                if not started or restarts >= cfg.faults.supervisor_restarts:
                     raise LaunchError(f"supervisor died (exit code {code}); see {supervisor.log}")
                 restarts += 1
-                mission.supervisor_restarts.append({"exit_code": code, "wall_s": round(
-                    time.monotonic() - progress.t0, 3)})
+                mission.supervisor_restarts.append({
+                    "exit_code": code, "wall_s": round(time.monotonic() - progress.t0, 3),
+                    "cause": exit_cause(code, supervisor.log)})
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
         code = world.proc.returncode
         if code not in (0, 130):
             raise LaunchError(f"world exited with code {code}; see {world.log}")
+
+
+EXIT_CAUSES = {1: "crashed (uncaught error)", 3: "startup timeout",
+               4: "lost the world (its token went: gone, or silent past faults.stall_timeout_s)",
+               130: "interrupted (SIGTERM or SIGINT)"}
+
+
+def exit_cause(code: int, log: Path) -> str:
+    """Why a child ended, in words: its signal or exit code, and for an error exit the
+    last line of its log (where each process writes its reason)."""
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    cause = EXIT_CAUSES.get(code, f"exit code {code}")
+    if code in (1, 3, 4):
+        with contextlib.suppress(OSError):
+            lines = [x for x in log.read_text(errors="replace").splitlines() if x.strip()]
+            if lines:
+                cause += f": {lines[-1].strip()}"
+    return cause
 
 
 def spawn_observer(mission: Mission, listeners: Sequence[str], extra_connect: Sequence[str],

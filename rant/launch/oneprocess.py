@@ -88,7 +88,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
     groups = [list(range(a, min(a + per, cfg.run.robots))) for a in range(0, cfg.run.robots, per)]
     sim, judge = default_sim(cfg), default_judge(cfg)
     minds = {r: default_mind(cfg, r) for r in range(cfg.run.robots)}
-    with zenoh.open(make_config(cfg.transport, listen, connect, "world")) as session:
+    with zenoh.open(make_config(cfg.transport, listen, connect, "world",
+                                cfg.faults.stall_timeout_s)) as session:
         nodes = [Node(session=session, poll=True) for _ in range(2 + len(groups))]
         world = WorldProcess(cfg, nodes[0], sim)
         world.ticker.truth.open_journal(out, cfg.run.robots)

@@ -99,10 +99,13 @@ class SupervisorResume(_Block, frozen=True, kw_only=True):
 
 
 class SupervisorRestart(_Block, frozen=True, kw_only=True):
-    """A crashed supervisor restarted by the launcher."""
+    """A supervisor that ended mid-run (any way but a clean stop), restarted by the
+    launcher with ``--resume``: its exit code (negative: the signal), when (wall seconds
+    since launch) and why in words (``rant.launch.launcher.exit_cause``)."""
 
     exit_code: int
     wall_s: float
+    cause: str = ""
 
 
 class Results(_Block, frozen=True, kw_only=True):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import queue
 import socket
 import time
@@ -51,9 +52,32 @@ def zenoh_config_path(transport: TransportSection, role: str) -> str:
     return transport.zenoh_config.replace("{role}", role) if transport.zenoh_config else ""
 
 
+def link_lease_ms(transport: TransportSection, stall_timeout_s: float | None = None) -> int:
+    """Zenoh's link lease (ms) under which a peer silent for ``stall_timeout_s`` keeps its links.
+
+    A link ends when nothing, not even a keep-alive, came over it for one lease; a peer
+    sends a keep-alive ``lease / keep_alives_per_lease`` after its last message. So a peer
+    that stops right before its next keep-alive is due has been silent for that interval
+    already: the lease must be ``stall / (1 - 1 / k)`` for a stall of ``stall`` to pass
+    (k = 1 keep-alive per lease: twice the stall). A peer silent longer is dropped between
+    ``stall_timeout_s`` and the lease (30-40 s by default). ``transport.lease_ms`` is the
+    floor, and the lease when no stall timeout is given (a bare test node).
+    """
+    if stall_timeout_s is None:
+        return transport.lease_ms
+    k = transport.keep_alives_per_lease
+    need = stall_timeout_s * 1000.0 * (k / (k - 1) if k > 1 else 2.0)
+    return max(transport.lease_ms, math.ceil(need))
+
+
 def make_config(transport: TransportSection, listen: Sequence[str] = (),
-                connect: Sequence[str] = (), role: str = "observer") -> zenoh.Config:
-    """Zenoh config: the user's json5 file (if any) with our mode, endpoints and lease on top."""
+                connect: Sequence[str] = (), role: str = "observer",
+                stall_timeout_s: float | None = None) -> zenoh.Config:
+    """Zenoh config: the user's json5 file (if any) with our mode, endpoints and lease on top.
+
+    ``stall_timeout_s`` (``faults.stall_timeout_s``): the link lease follows it
+    (:func:`link_lease_ms`), so a paused process is waited for, not declared dead.
+    """
     path = zenoh_config_path(transport, role)
     conf = zenoh.Config.from_file(path) if path else zenoh.Config()
     conf.insert_json5("mode", json.dumps(transport.mode))
@@ -62,7 +86,7 @@ def make_config(transport: TransportSection, listen: Sequence[str] = (),
     # peers opened second links to each other's listeners and, under load, closing the
     # duplicate fired a liveliness DELETE for a process that was still alive.
     conf.insert_json5("scouting/gossip/enabled", "false")
-    conf.insert_json5("transport/link/tx/lease", str(transport.lease_ms))
+    conf.insert_json5("transport/link/tx/lease", str(link_lease_ms(transport, stall_timeout_s)))
     conf.insert_json5("transport/link/tx/keep_alive", str(transport.keep_alives_per_lease))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
