@@ -258,6 +258,9 @@ def test_agent_partitioned_for_10_s_rejoins_and_catches_up(lab: list[Link],
     try:
         run_remote_mission(lab, tmp_path, [
             "--duration", "60", "--clock", "realtime", "--set", "clock.realtime_factor=2.0",
+            # A partition longer than the stall timeout is a loss (shorter ones are waited
+            # for, tests/test_stalls.py): 3 s, so the 10 s partition is one.
+            "--set", "faults.stall_timeout_s=3.0",
             "--run-id", run_id, "--connect", obs.endpoint], during=partition)
     finally:
         obs.close()
@@ -268,7 +271,7 @@ def test_agent_partitioned_for_10_s_rejoins_and_catches_up(lab: list[Link],
     assert len(lost) == 1 and lost[0]["tick"] >= 150
     assert len(back) == 2 and back[1] > lost[0]["tick"]
     # The partition lasted 10 s of wall time = 20 s of sim time at factor 2 (625 ticks),
-    # less the lease (3 s) during which the world still waited for the robot.
+    # less the lease (4 s for a 3 s stall timeout) during which the world still waited.
     assert back[1] - lost[0]["tick"] > 300
     st = json.loads((tmp_path / "proc" / "agent-0.json").read_text())
     assert st["ticks_skipped"] > 300  # it caught up with the world's clock
