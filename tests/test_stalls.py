@@ -65,6 +65,53 @@ def test_a_stall_timeout_must_be_positive(value: str) -> None:
         load_config(overrides=[f"faults.stall_timeout_s={value}"])
 
 
+TOKEN_HOLDER = """
+import sys
+from rant.core.config import load_config
+from rant.net.transport import Node, make_config
+cfg = load_config(overrides=sys.argv[2:])
+node = Node(make_config(cfg.transport, [sys.argv[1]], [], "world", cfg.faults.stall_timeout_s))
+node.declare_alive("stalltest/alive/world/0")
+print("up", flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_token_outlives_a_pause_within_the_stall_timeout_and_goes_past_it() -> None:
+    """Zenoh itself, with the derived lease: a peer paused for half the stall timeout keeps
+    its liveliness token; paused on, it loses it (between the timeout and the lease)."""
+    import subprocess
+    import sys
+
+    from runtime_helpers import ROOT
+
+    from rant.net.transport import Node, free_tcp_endpoint
+
+    over = ["faults.stall_timeout_s=2.0", "transport.lease_ms=1"]  # lease 2667 ms
+    cfg = load_config(overrides=over)
+    ep = free_tcp_endpoint()
+    child = subprocess.Popen([sys.executable, "-c", TOKEN_HOLDER, ep, *over], cwd=ROOT,
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        assert child.stdout is not None and child.stdout.readline() == b"up\n"
+        with Node(make_config(cfg.transport, [], [ep], "agent-0",
+                              cfg.faults.stall_timeout_s)) as node:
+            node.watch_alive("stalltest/alive/**")
+            first = node.next(10.0)
+            assert first is not None and first.alive
+            os.kill(child.pid, signal.SIGSTOP)
+            during = node.next(cfg.faults.stall_timeout_s / 2)  # a pause of half the timeout
+            os.kill(child.pid, signal.SIGCONT)
+            assert during is None  # no DELETE: the link held
+            os.kill(child.pid, signal.SIGSTOP)
+            gone = node.next(10.0)  # paused on past the lease
+            os.kill(child.pid, signal.SIGCONT)
+            assert gone is not None and not gone.alive
+    finally:
+        child.kill()
+        child.wait()
+
+
 class _Pub:
     def put(self, payload: bytes) -> None:
         pass
