@@ -252,6 +252,11 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 # is restarted with --resume, whether it was killed, crashed, or left on
                 # purpose (world gone after a stall: 4; a stray SIGTERM: 130).
                 code = supervisor.proc.returncode
+                if code == 4:
+                    # It lost the world: a world that is ending (its session closed) exits
+                    # within moments, a stalled one does not. Give it kill_grace_s.
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        world.proc.wait(timeout=cfg.faults.kill_grace_s)
                 if not world.alive():
                     break
                 if not started or restarts >= cfg.faults.supervisor_restarts:
