@@ -20,7 +20,7 @@ import numpy as np
 from rant.core.config import Config
 from rant.core.contract import Judge
 from rant.core.keys import Keys
-from rant.core.messages import Codec, Hello, Stop, SupervisorDone
+from rant.core.messages import Codec, Hello, Resync, Stop, SupervisorDone
 from rant.core.rng import stream
 from rant.net.lifecycle import WorldGoneError, begin_loop, run_dir, run_id
 from rant.net.radio import Counters, Radio, counted, write_stats
@@ -63,6 +63,7 @@ class SupervisorProcess:
         self.world_alive = True
         self.resumed: dict[str, int] | None = None
         self.radio_wait: Deadline | None = None
+        self.last_done: tuple[int, bytes] | None = None  # the last finished tick's done
         self.checkpoint_every = max(1, round(cfg.faults.checkpoint_period_s / cfg.clock.period_s))
         self.handshake = Handshake(cfg, node, k, self.env)
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
@@ -86,7 +87,10 @@ class SupervisorProcess:
             for payload in self.codec.unbundle(item.payload):
                 self.inbox.accept(KIND_CMD, payload, None)
         elif item.topic == "resync":
+            before = self.codec.invalid
             self.inbox.accept_resync(item.payload)
+            if self.codec.invalid == before:
+                self.answer_again(item.payload)
         elif item.topic == "hello" and isinstance(self.codec.decode(Hello, item.payload), Hello):
             self.handshake.on_world_hello(self.roster.tokens)
         elif item.topic == "stop":
@@ -131,6 +135,16 @@ class SupervisorProcess:
         self.finish(t, sorted(b.expected), publish=True)
         return True
 
+    def answer_again(self, resync: bytes) -> None:
+        """The world resyncs a tick this supervisor (or the one it resumed) finished: its
+        done went out on a link that had closed (a stall past the timeout) and never came.
+        Publish it again; its radio-down messages are not repeated (an agent may hold them),
+        so an agent missing them counts them lost after ``clock.message_timeout_s``."""
+        msg = self.codec.decode(Resync, resync)
+        if (isinstance(msg, Resync) and self.last_done is not None
+                and msg.tick == self.last_done[0] < self.inbox.barriers.floor):
+            self.pub_done.put(self.last_done[1])
+
     def radio_wait_s(self, t: int) -> float:
         """How long tick ``t`` waits for counted radio-up messages before counting them lost.
 
@@ -156,6 +170,7 @@ class SupervisorProcess:
         done = SupervisorDone(tick=t, n_down=n_down, stop=self.judge.stop_reason,  # type: ignore[arg-type]
                               hotspots=self.judge.hotspots_found)
         payload = counted(self.keys.supervisor_done(), done, self.counters)
+        self.last_done = (t, payload)
         if publish:
             self.pub_done.put(payload)
         self.tick = self.ticks_done = t + 1
