@@ -242,10 +242,10 @@ def test_a_supervisor_paused_past_the_stall_timeout_is_restarted(tmp_path: Path)
     assert res["robots_lost"] == []
     (restart,) = res["supervisor_restarts"]
     assert restart["exit_code"] == 4 and restart["cause"].startswith("lost the world")
-    # The world lost it, and got a supervisor back (the old one may relink for a moment
-    # before it finds the world gone: a second lost / rejoined pair).
+    # The world lost it and got a supervisor back (the old one may relink for a moment
+    # before it finds the world gone, and be lost again).
     events = [e["event"] for e in res["supervisor_events"]]
-    assert events[0] == "lost" and events[-1] == "rejoined"
-    assert events == ["lost", "rejoined"] * (len(events) // 2)
+    assert events[0] == "lost" and events[-1] == "rejoined" and set(events) == {
+        "lost", "rejoined"}
     assert res["supervisor_resumed"] is not None
     assert pids(tmp_path)["supervisor"] != first
