@@ -48,7 +48,6 @@ class AgentCore:
         self.down: dict[int, list[Any]] = defaultdict(list)
         self.pending: dict[int, Sensors] = {}
         self.overdue: Deadline | None = None  # set while waiting for counted radio messages
-        self.sender_lost = False  # the supervisor's token went: what it had not sent never comes
         self.key_cmd = k.cmd(robot)
         self.key_up = k.radio_up(robot)
         self.outbox = outbox
@@ -98,7 +97,7 @@ class AgentCore:
                 return self.ready()
             return False
         if len(self.down.get(self.ticks - 1, ())) >= sensors.n_down:
-            self.overdue, self.sender_lost = None, False
+            self.overdue = None
             return True
         if self.overdue is None:
             self.overdue = Deadline(self.counted_wait_s())
@@ -112,22 +111,15 @@ class AgentCore:
         return False
 
     def counted_wait_s(self) -> float:
-        """How long to wait for counted radio-down messages before counting them lost.
+        """How long to wait for counted radio-down messages before counting them lost: the
+        supervisor may be stalled (paused, swapped out), so ``faults.stall_timeout_s``.
 
-        A live supervisor may be stalled (paused, swapped out): ``faults.stall_timeout_s``,
-        so a stall changes nothing. Once its token has gone, messages it had not sent yet
-        never come: ``clock.message_timeout_s``.
+        Not shortened when the supervisor's token goes: a second liveliness subscriber
+        in the agent (on the supervisor's token) made a restarted agent's rejoin fail in
+        3 of 5 runs of tests/test_faults.py (cause not found), so messages a dead
+        supervisor never sent cost the full timeout.
         """
-        return (self.cfg.clock.message_timeout_s if self.sender_lost
-                else self.cfg.faults.stall_timeout_s)
-
-    def supervisor_lost(self) -> None:
-        """The supervisor's token went: a wait for its messages shrinks to
-        ``clock.message_timeout_s`` (until a tick's messages all come again)."""
-        self.sender_lost = True
-        short = Deadline(self.cfg.clock.message_timeout_s)
-        if self.overdue is not None and short.end < self.overdue.end:
-            self.overdue = short
+        return self.cfg.faults.stall_timeout_s
 
     def step(self, env: EnvState | None) -> None:
         """Step the mind on the complete tick and publish its outputs."""

@@ -68,7 +68,6 @@ class AgentHost:
         node.subscribe(k.stop(), "stop")
         node.subscribe(k.env(), "env")
         node.watch_alive(k.alive("world"))
-        node.watch_alive(k.alive("supervisor"), "salive")
         node.subscribe(f"{k.root}/clock/hello/*", "hello")
         for r in robots:
             node.declare_alive(k.alive("agent", r))
@@ -113,10 +112,6 @@ class AgentHost:
             msg = self.codec.decode(Stop, item.payload)
             if isinstance(msg, Stop):
                 self.stop = msg
-        elif topic == "salive":
-            if not item.alive:
-                for core in self.cores.values():
-                    core.supervisor_lost()
         elif topic == "alive":
             self.world_alive = item.alive
             if item.alive:

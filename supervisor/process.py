@@ -139,7 +139,7 @@ class SupervisorProcess:
         """The world resyncs a tick this supervisor (or the one it resumed) finished: its
         done went out on a link that had closed (a stall past the timeout) and never came.
         Publish it again; its radio-down messages are not repeated (an agent may hold them),
-        so an agent missing them counts them lost after ``clock.message_timeout_s``."""
+        so an agent missing them counts them lost after ``faults.stall_timeout_s``."""
         msg = self.codec.decode(Resync, resync)
         if (isinstance(msg, Resync) and self.last_done is not None
                 and msg.tick == self.last_done[0] < self.inbox.barriers.floor):

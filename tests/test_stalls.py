@@ -136,20 +136,17 @@ def _sensors(tick: int, n_down: int) -> Sensors:
                    n_down=n_down)
 
 
-def test_an_agent_waits_the_stall_timeout_for_counted_messages_of_a_live_supervisor() -> None:
-    """A counted radio-down message not here yet: a live supervisor may be paused, so the
-    wait lasts ``faults.stall_timeout_s``; once its token goes, ``clock.message_timeout_s``;
-    a tick whose messages all come restores the long wait."""
+def test_an_agent_waits_the_stall_timeout_for_counted_messages() -> None:
+    """A counted radio-down message not here yet: the supervisor may be paused, so the wait
+    lasts ``faults.stall_timeout_s``, not ``clock.message_timeout_s``; the message
+    coming completes the tick."""
     core = _core(["faults.stall_timeout_s=300", "clock.message_timeout_s=5"])
     core.accept_sensors_msg(_sensors(5, n_down=1))
     assert not core.ready()
     assert core.overdue.left() > 200  # the stall timeout, not the message timeout
-    core.supervisor_lost()
-    assert core.overdue.left() <= 5
-    assert core.counted_wait_s() == 5
     core.accept_down(encode(Block(robot=0, tick=4, x=0.0, y=0.0, r=1.0)))
     assert core.ready()  # the message came after all: the tick is complete
-    assert core.counted_wait_s() == 300 and core.overdue is None
+    assert core.overdue is None and core.counters.lost_in_transit == 0
 
 
 def test_exit_causes_name_the_signal_or_the_reason(tmp_path: Path) -> None:
