@@ -100,7 +100,7 @@ class AgentCore:
             self.overdue = None
             return True
         if self.overdue is None:
-            self.overdue = Deadline(self.cfg.clock.message_timeout_s)
+            self.overdue = Deadline(self.counted_wait_s())
         if self.overdue.expired():
             missing = sensors.n_down - len(self.down.get(self.ticks - 1, ()))
             self.counters.lost_in_transit += missing
@@ -109,6 +109,17 @@ class AgentCore:
             self.overdue = None
             return True
         return False
+
+    def counted_wait_s(self) -> float:
+        """How long to wait for counted radio-down messages before counting them lost: the
+        supervisor may be stalled (paused, swapped out), so ``faults.stall_timeout_s``.
+
+        Not shortened when the supervisor's token goes: a second liveliness subscriber
+        in the agent (on the supervisor's token) made a restarted agent's rejoin fail in
+        3 of 5 runs of tests/test_faults.py (cause not found), so messages a dead
+        supervisor never sent cost the full timeout.
+        """
+        return self.cfg.faults.stall_timeout_s
 
     def step(self, env: EnvState | None) -> None:
         """Step the mind on the complete tick and publish its outputs."""

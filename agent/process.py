@@ -210,7 +210,8 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
     code = 0
     t0 = time.monotonic()
     name = ",".join(map(str, robots))
-    with Node(make_config(cfg.transport, listen, connect, f"agent-{robots[0]}")) as node:
+    with Node(make_config(cfg.transport, listen, connect, f"agent-{robots[0]}",
+                          cfg.faults.stall_timeout_s)) as node:
         host = AgentHost(cfg, robots, node, minds)
         try:
             host.run()

@@ -42,10 +42,13 @@ class TickInbox:
         if self.journal is not None:
             self.journal.add(kind, payload)
 
-    def accept_resync(self, payload: bytes) -> None:
-        """A RESYNC from the world: the tick in progress and its commands so far."""
+    def accept_resync(self, payload: bytes) -> Resync | None:
+        """A RESYNC from the world: the tick in progress and its commands so far (kept like
+        any other); the message, or None if it was invalid."""
         msg = self.codec.decode(Resync, payload)
-        if isinstance(msg, Resync):
-            self.accept(KIND_TICK, encode(TickStart(tick=msg.tick, live=msg.live)), None)
-            for cmd in msg.cmds:
-                self.accept(KIND_CMD, cmd, None)
+        if not isinstance(msg, Resync):
+            return None
+        self.accept(KIND_TICK, encode(TickStart(tick=msg.tick, live=msg.live)), None)
+        for cmd in msg.cmds:
+            self.accept(KIND_CMD, cmd, None)
+        return msg

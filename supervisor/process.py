@@ -20,7 +20,7 @@ import numpy as np
 from rant.core.config import Config
 from rant.core.contract import Judge
 from rant.core.keys import Keys
-from rant.core.messages import Codec, Hello, Stop, SupervisorDone
+from rant.core.messages import Codec, Hello, Resync, Stop, SupervisorDone
 from rant.core.rng import stream
 from rant.net.lifecycle import WorldGoneError, begin_loop, run_dir, run_id
 from rant.net.radio import Counters, Radio, counted, write_stats
@@ -64,6 +64,7 @@ class SupervisorProcess:
         self.world_alive = True
         self.resumed: dict[str, int] | None = None
         self.radio_wait: Deadline | None = None
+        self.last_done: tuple[int, bytes] | None = None  # the last finished tick's done
         self.checkpoint_every = max(1, round(cfg.faults.checkpoint_period_s / cfg.clock.period_s))
         self.handshake = Handshake(cfg, node, k, self.env)
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
@@ -87,7 +88,7 @@ class SupervisorProcess:
             for payload in self.codec.unbundle(item.payload):
                 self.inbox.accept(KIND_CMD, payload, None)
         elif item.topic == "resync":
-            self.inbox.accept_resync(item.payload)
+            self.answer_again(self.inbox.accept_resync(item.payload))
         elif item.topic == "hello" and isinstance(self.codec.decode(Hello, item.payload), Hello):
             self.handshake.on_world_hello(self.roster.tokens)
         elif item.topic == "stop":
@@ -125,12 +126,32 @@ class SupervisorProcess:
             # and died before journaling it. Redo t silently from the journal's messages.
             self.finish(t, sorted(b.expected), publish=False)
             return True
-        self.radio_wait = self.radio_wait or Deadline(self.cfg.clock.message_timeout_s)
+        self.radio_wait = self.radio_wait or Deadline(self.radio_wait_s(t))
         if not b.commands_in() or (not b.radio_in() and not self.radio_wait.expired()):
             return False
         self.counters.lost_in_transit += sum(b.radio_missing().values())
         self.finish(t, sorted(b.expected), publish=True)
         return True
+
+    def answer_again(self, msg: Resync | None) -> None:
+        """The world resyncs a tick this supervisor (or the one it resumed) finished: its
+        done went out on a link that had closed (a stall past the timeout) and never came.
+        Publish it again; its radio-down messages are not repeated (an agent may hold them),
+        so an agent missing them counts them lost after ``faults.stall_timeout_s``."""
+        if (msg is not None and self.last_done is not None
+                and msg.tick == self.last_done[0] < self.inbox.barriers.floor):
+            self.pub_done.put(self.last_done[1])
+
+    def radio_wait_s(self, t: int) -> float:
+        """How long tick ``t`` waits for counted radio-up messages before counting them lost.
+
+        A live sender may be stalled: ``faults.stall_timeout_s``. The tick a resumed
+        supervisor takes over may count messages the agents sent to the dead process,
+        which never come: ``clock.message_timeout_s``.
+        """
+        if self.resumed is not None and t <= self.resumed["resumed_at_tick"] + 1:
+            return self.cfg.clock.message_timeout_s
+        return self.cfg.faults.stall_timeout_s
 
     def finish(self, t: int, live: list[int], publish: bool) -> None:
         """Judge tick ``t``'s messages, answer them, close the tick (``publish`` False: replay)."""
@@ -146,6 +167,7 @@ class SupervisorProcess:
         done = SupervisorDone(tick=t, n_down=n_down, stop=self.judge.stop_reason,  # type: ignore[arg-type]
                               hotspots=self.judge.hotspots_found)
         payload = counted(self.keys.supervisor_done(), done, self.counters)
+        self.last_done = (t, payload)
         if publish:
             self.pub_done.put(payload)
         self.tick = self.ticks_done = t + 1
@@ -199,7 +221,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     out, code, t0 = run_dir(cfg), 0, time.monotonic()
     write_environment_state(cfg, out)
     judge = (judge_factory or default_judge)(cfg)
-    with Node(make_config(cfg.transport, listen, connect, "supervisor")) as node:
+    with Node(make_config(cfg.transport, listen, connect, "supervisor",
+                          cfg.faults.stall_timeout_s)) as node:
         proc = SupervisorProcess(cfg, node, judge)
         if resume:
             recovery.resume(proc, recover(out))

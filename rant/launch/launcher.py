@@ -224,7 +224,8 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
 
     keys = Keys(run_id(cfg))
     codec = Codec(cfg.run.robots)
-    with Node(make_config(cfg.transport, [], [topo.world_local], "observer")) as node:
+    with Node(make_config(cfg.transport, [], [topo.world_local], "observer",
+                          cfg.faults.stall_timeout_s)) as node:
         node.subscribe(keys.progress(), "progress")
         world = mission.get("world") or mission.get("mission")
         supervisor = mission.get("supervisor") or world
@@ -253,18 +254,25 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                             if world.proc.returncode == 3:
                                 c = world
                         raise LaunchError(start_failure(mission, c))
-            if supervisor.proc.poll() not in (None, 0):
+            if supervisor is not world and supervisor.proc.poll() not in (None, 0):
+                # The policy is about the role, not the exit path: a supervisor that ends
+                # for any reason but a clean stop (exit 0 after STOP) while the world runs
+                # is restarted with --resume, whether it was killed, crashed, or left on
+                # purpose (world gone after a stall: 4; a stray SIGTERM: 130).
                 code = supervisor.proc.returncode
-                # A crash (signal or uncaught error) is restarted; a supervisor that left on
-                # purpose (world gone: 4, interrupted: 130) is not.
-                crashed = code < 0 or code == 1
+                if code == 4:
+                    # It lost the world: a world that is ending (its session closed) exits
+                    # within moments, a stalled one does not. Give it kill_grace_s.
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        world.proc.wait(timeout=cfg.faults.kill_grace_s)
                 if not world.alive():
                     break
-                if not started or not crashed or restarts >= cfg.faults.supervisor_restarts:
+                if not started or restarts >= cfg.faults.supervisor_restarts:
                     raise LaunchError(f"supervisor died (exit code {code}); see {supervisor.log}")
                 restarts += 1
-                mission.supervisor_restarts.append({"exit_code": code, "wall_s": round(
-                    time.monotonic() - progress.t0, 3)})
+                mission.supervisor_restarts.append({
+                    "exit_code": code, "wall_s": round(time.monotonic() - progress.t0, 3),
+                    "cause": exit_cause(code, supervisor.log)})
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
         code = world.proc.returncode
@@ -274,8 +282,11 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             raise LaunchError(f"world exited with code {code}; see {world.log}")
 
 
-ROLE_OF_EXIT = {2: "stopped on a config or argument error", 3: "timed out joining",
-                4: "lost the world"}  # exit codes of the process shells (rant.net.flags, main)
+# What the process shells' exit codes mean (rant.net.flags, each process's main).
+EXIT_MEANING = {1: "crashed (uncaught error)", 2: "stopped on a config or argument error",
+                3: "timed out joining",
+                4: "lost the world (its token went: gone, or silent past faults.stall_timeout_s)",
+                130: "interrupted (SIGTERM or SIGINT)"}
 
 
 def last_error(log: Path, lines: int = 40) -> str:
@@ -302,7 +313,7 @@ def start_failure(mission: Mission, child: Child) -> str:
         if facts:
             return _missing(mission, facts, child)
     why = last_error(child.log)
-    what = ROLE_OF_EXIT.get(code or 0)
+    what = EXIT_MEANING.get(code or 0)
     return (f"{child.name} failed to start (exit code {code})"
             + (f", {what}" if what else "") + (f": {why}" if why else "")
             + f"; see {child.log}")
@@ -377,6 +388,19 @@ def agent_command(cfg: Config, topo: Topology) -> str:
     if cfg.transport.zenoh_config:
         words += ["--zenoh-config", zenoh_config_path(cfg.transport, "agent-K")]
     return " ".join(words)
+
+
+def exit_cause(code: int, log: Path) -> str:
+    """Why a child ended, in words: its signal, or its exit code's meaning and, for an
+    error exit, the last error line of its log (where each process writes its reason)."""
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    cause = EXIT_MEANING.get(code, f"exit code {code}")
+    why = last_error(log) if code in (1, 3, 4) else ""
+    return cause + (f": {why}" if why else "")
 
 
 def spawn_observer(mission: Mission, listeners: Sequence[str], extra_connect: Sequence[str],
