@@ -246,7 +246,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 for c in mission.children:
                     code = c.proc.poll()
                     if code is not None and code > 0 and c.name != "observer":
-                        if code == 3 and c is not world and world.alive():
+                        if code in (3, 4) and c is not world and world.alive():
                             # Everyone times out together: the world's account names who
                             # was missing, so give it the time it takes to write it.
                             with contextlib.suppress(subprocess.TimeoutExpired):
