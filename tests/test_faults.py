@@ -66,7 +66,8 @@ def test_world_dying_ends_the_run_cleanly_with_results(tmp_path: Path) -> None:
     assert res["localisation"]["mae_m"] is not None
 
 
-FAULT_KEYS = ("wall_time_s", "supervisor_restarts", "supervisor_events", "supervisor_resumed")
+FAULT_KEYS = ("wall_time_s", "supervisor_restarts", "supervisor_events", "supervisor_resumed",
+              "git_commit", "rant_version")  # the last two: provenance, not results
 
 
 def _telemetry_before(run: Path, tick: int) -> dict[str, np.ndarray]:

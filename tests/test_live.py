@@ -271,7 +271,8 @@ def test_a_run_with_a_live_observer_has_the_results_of_one_without(tmp_path: Pat
     assert json.loads((tmp_path / "watched" / "endpoints.json").read_text())["observer"]
     assert watched["messages"]["dropped"] > 0  # rain: the radio is lossy, and still equal
     for res in (watched, plain):
-        res.pop("wall_time_s")
+        for key in ("wall_time_s", "git_commit", "rant_version"):  # not results
+            res.pop(key)
     assert watched == plain
     ents, _ = read(rrd)
     ticks = watched["ticks"]
@@ -283,7 +284,9 @@ def test_a_run_with_a_live_observer_has_the_results_of_one_without(tmp_path: Pat
         assert seen and seen == list(range(seen[0], ticks))
         assert ents[f"/arena/robots/{r}/estimate"].ticks
     texts = [t[0] for t in ents["/events"].columns["TextLog:text"]]
-    assert any(t.startswith("stop at tick") and t.endswith("time_limit") for t in texts), texts
+    # "stop at tick N: time_limit", with "; K ticks of truth missed" when the observer's link
+    # came up after the first ticks (it holds no tick).
+    assert any(t.startswith("stop at tick") and "time_limit" in t for t in texts), texts
     assert not any(t.endswith("lost") for t in texts), texts
     done = verify(rrd, tmp_path / "xdg")
     assert done.returncode == 0, done.stdout + done.stderr

@@ -218,7 +218,10 @@ def test_a_role_paused_within_the_stall_timeout_is_waited_for(
     assert res["supervisor_restarts"] == [] and res["supervisor_events"] == []
     assert res["messages"]["lost_in_transit"] == 0
     ref = dict(reference)
-    res.pop("wall_time_s"), ref.pop("wall_time_s")
+    # Wall time, and the provenance of the code that ran (a commit made while the suite ran
+    # changes it), are not results.
+    for key in ("wall_time_s", "git_commit", "rant_version"):
+        res.pop(key), ref.pop(key)
     assert res == ref
 
 
