@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -93,17 +92,11 @@ def observed_launch(out: Path, run_id: str, robots: int,
 
 
 def free_port_pair(host: str = "127.0.0.1") -> int:
-    """A port P with P and P + 1 both free on ``host`` a moment ago (world, supervisor)."""
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind((host, 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind((host, port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no two adjacent free ports")
+    """A port P with P and P + 1 both free on ``host`` a moment ago (world, supervisor):
+    the launcher's own search (rant.launch.launcher.free_endpoint_pair)."""
+    from rant.launch.launcher import free_endpoint_pair
+
+    return int(free_endpoint_pair("tcp", host).rsplit(":", 1)[1])
 
 
 def finish(proc: subprocess.Popen[bytes], timeout: float) -> int:
