@@ -1,6 +1,6 @@
 """The supervisor's shared maps P, V, B, C over the grid (paper II-D, eqs. 4-5).
 
-P is the pheromone (+1 per confirmed sample, times ``evaporation`` every tick), V the
+P is the pheromone (+1 per confirmed sample, times the evaporation factor every tick), V the
 visited mask, B the blocked mask (union of confirmed hotspot discs), C the visit counts.
 """
 

@@ -32,6 +32,14 @@ MODE_CODE = {name: k for k, name in enumerate(MODES)}
 Reply = SampleResponse | Block | StopAll
 
 
+def evaporation_per_tick(cfg: Config) -> float:
+    """The pheromone factor of one tick: ``evaporation`` per ``evaporation_step_s`` (0 = a tick)."""
+    s = cfg.supervisor
+    if s.evaporation_step_s == 0:
+        return s.evaporation
+    return float(s.evaporation ** (cfg.clock.period_s / s.evaporation_step_s))
+
+
 @dataclass
 class _TelemetryLog:
     """Columns of every TELEMETRY received, plus its raw particle subsample."""
@@ -119,7 +127,7 @@ class Referee(Judge):
         self.coordination = cfg.run.coordination
         self.field: Field = build_field(cfg, stream(field_seed, "supervisor", 0, "placement"),
                                         stream(field_seed, "supervisor", 0, "field"))
-        self.maps = SharedMaps(self.field.grid, s.evaporation)
+        self.maps = SharedMaps(self.field.grid, evaporation_per_tick(cfg))
         self._noise = stream(seed, "supervisor", 0, "sample")
         self.discovered = np.zeros(len(self.field.centres_m), dtype=bool)
         self.validated: list[dict[str, Any]] = []

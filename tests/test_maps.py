@@ -45,3 +45,26 @@ def test_block_disc() -> None:
     before = m.B.copy()
     m.block(0.1, 0.1, 0.8)
     assert np.array_equal(before, m.B)
+
+
+@pytest.mark.parametrize("step_s", [0.0, 1.0, 2.5])
+def test_evaporation_step_sets_the_decay_per_simulated_time(step_s: float) -> None:
+    """``evaporation_step_s`` = 0 keeps the factor per tick; > 0 applies it once per step_s."""
+    from rant.core.config import load_config
+    from supervisor.referee import evaporation_per_tick
+
+    cfg = load_config(None, [f"supervisor.evaporation_step_s={step_s}"])
+    per_tick = evaporation_per_tick(cfg)
+    if step_s == 0:
+        assert per_tick == cfg.supervisor.evaporation
+        return
+    ticks = step_s / cfg.clock.period_s  # ticks in one step (not a whole number here)
+    assert per_tick ** ticks == pytest.approx(cfg.supervisor.evaporation, rel=1e-12)
+    assert cfg.supervisor.evaporation < per_tick < 1.0
+
+
+def test_negative_evaporation_step_is_refused() -> None:
+    from rant.core.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="evaporation_step_s"):
+        load_config(None, ["supervisor.evaporation_step_s=-1"])

@@ -274,6 +274,7 @@ class SupervisorSection:
     sample_noise_sigma: float
     gradient_noise_sigma: float
     evaporation: float
+    evaporation_step_s: float
     block_radius_m: float
     bullseye_radius_m: float
     hotspots_to_stop: int
@@ -572,6 +573,8 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
         fail("agent.pf.alpha", "must be in [0, 1]")
     if not 0.0 < cfg.supervisor.evaporation <= 1.0:
         fail("supervisor.evaporation", "must be in (0, 1]")
+    if cfg.supervisor.evaporation_step_s < 0:
+        fail("supervisor.evaporation_step_s", "must be 0 (one tick) or a positive time in s")
     if cfg.supervisor.snapshot_period_s <= 0:
         fail("supervisor.snapshot_period_s", "must be positive")
     if cfg.world.physics_substeps < 1:
