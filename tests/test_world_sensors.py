@@ -178,3 +178,44 @@ def test_every_obstacle_is_seen_alike_by_both_casts() -> None:
         assert np.isfinite(fast[0, 0]) and np.isfinite(fast[0, 15])
         np.testing.assert_array_equal(np.isfinite(fast), np.isfinite(ref))
         np.testing.assert_allclose(fast[np.isfinite(fast)], ref[np.isfinite(ref)], atol=1e-9)
+
+
+def _outage_runs(lost: np.ndarray) -> list[int]:
+    """Lengths of the runs of True in one robot's sequence of lost fixes."""
+    runs, n = [], 0
+    for v in lost:
+        if v:
+            n += 1
+        elif n:
+            runs.append(n)
+            n = 0
+    return runs
+
+
+def test_gps_outages_come_in_bursts_of_the_configured_mean_length() -> None:
+    """With outage_mean_s = 8 periods, outages last ~8 fixes and still lose p of all fixes."""
+    period = CFG.clock.period_s * 8
+    sim = WorldSim(with_overrides(CFG, ["run.robots=20", "world.sensors.gps_dropout=0.3",
+                                        f"world.sensors.gps_period_s={period}",
+                                        f"world.sensors.gps_outage_mean_s={8 * period}"]),
+                   seed=9)
+    k = sim.gps_every
+    lost = np.array([[r.gps is None for r in sim.sense(t)] for t in range(0, 3000 * k, k)])
+    assert abs(lost.mean() - 0.3) < 0.03  # correlated draws: a wider band than binomial
+    runs = [n for r in range(lost.shape[1]) for n in _outage_runs(lost[:, r])]
+    assert 6.5 < float(np.mean(runs)) < 9.5
+    # Independent fixes (outage_mean_s = 0) would give runs of 1 / (1 - p) = 1.43 fixes.
+    flat = WorldSim(with_overrides(CFG, ["run.robots=20", "world.sensors.gps_dropout=0.3"]),
+                    seed=9)
+    lost0 = np.array([[r.gps is None for r in flat.sense(t)] for t in range(0, 3000 * k, k)])
+    runs0 = [n for r in range(lost0.shape[1]) for n in _outage_runs(lost0[:, r])]
+    assert float(np.mean(runs0)) < 1.6
+
+
+def test_bad_gps_dropout_settings_are_refused() -> None:
+    from rant.core.config import ConfigError
+
+    with pytest.raises(ConfigError, match="gps_dropout"):
+        load_config(None, ["world.sensors.gps_dropout=1.0"])
+    with pytest.raises(ConfigError, match="gps_outage_mean_s"):
+        load_config(None, ["world.sensors.gps_outage_mean_s=-2"])

@@ -142,11 +142,35 @@ def ir_readings(dist: np.ndarray, layout: IRLayout, s: SensorSection,
     return np.minimum(np.maximum(val, 0.0), s.ir_max_value)
 
 
+def gps_lost(u: np.ndarray, was_lost: np.ndarray, s: SensorSection) -> np.ndarray:
+    """Which fixes are lost now, from one uniform draw ``u`` per robot.
+
+    Independent per fix when ``gps_outage_mean_s`` is 0. Otherwise a two-state (Gilbert)
+    chain per robot: an outage ends with probability 1 / L a fix (L fixes = outage_mean_s /
+    gps_period_s, at least 1) and starts with p / (1 - p) / L, so outages last L fixes on
+    average and the long-run fraction lost is still ``gps_dropout`` = p.
+    """
+    p = s.gps_dropout
+    if s.gps_outage_mean_s == 0 or p == 0:
+        return u < p
+    fixes = max(1.0, s.gps_outage_mean_s / s.gps_period_s)
+    end = 1.0 / fixes
+    start = min(1.0, p / (1.0 - p) * end)
+    return np.where(was_lost, u >= end, u < start)
+
+
 def gps_readings(x: np.ndarray, y: np.ndarray, s: SensorSection, rng: np.random.Generator,
-                 dropout_rng: np.random.Generator) -> list[tuple[float, float] | None]:
-    """Position plus N(0, gps_sigma^2) per axis; None where the fix drops out."""
+                 dropout_rng: np.random.Generator, was_lost: np.ndarray | None = None
+                 ) -> list[tuple[float, float] | None]:
+    """Position plus N(0, gps_sigma^2) per axis; None where the fix drops out.
+
+    ``was_lost`` (per robot, updated in place) carries the outage state between fixes.
+    """
     e = s.gps_sigma_m * rng.standard_normal((len(x), 2))
-    lost = dropout_rng.random(len(x)) < s.gps_dropout
+    prev = np.zeros(len(x), dtype=bool) if was_lost is None else was_lost
+    lost = gps_lost(dropout_rng.random(len(x)), prev, s)
+    if was_lost is not None:
+        was_lost[:] = lost
     gx = (x + e[:, 0]).tolist()
     gy = (y + e[:, 1]).tolist()
     return [None if lost[k] else (gx[k], gy[k]) for k in range(len(x))]

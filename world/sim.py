@@ -73,6 +73,7 @@ class WorldSim(Sim):
         self._rng_ir = rng("ir")
         self._rng_gps = rng("gps")
         self._rng_dropout = rng("gps_dropout")
+        self._gps_lost = np.zeros(self.n_robots, dtype=bool)  # outage state per robot
         self._rng_compass = rng("compass")
         self.ticks = 0
         # Chipmunk handles: per-tick body reads and writes skip pymunk's Python wrappers.
@@ -159,7 +160,7 @@ class WorldSim(Sim):
         compass = [wrap_angle((HALF_PI - p) + sigma * z)
                    for p, z in zip(self._angles, noise, strict=True)]
         if tick % self.gps_every == 0:
-            gps = gps_readings(x, y, s, self._rng_gps, self._rng_dropout)
+            gps = gps_readings(x, y, s, self._rng_gps, self._rng_dropout, self._gps_lost)
         else:
             gps = [None] * self.n_robots
         ir = ir_readings(self.caster.cast(x, y, phi), self.layout, s, self._rng_ir)

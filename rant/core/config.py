@@ -151,6 +151,7 @@ class SensorSection:
     gps_sigma_m: float
     gps_period_s: float
     gps_dropout: float
+    gps_outage_mean_s: float
     compass_sigma_rad: float
     ir_range_m: float
     ir_corner_range_m: float
@@ -438,10 +439,15 @@ def _build(cls: type, data: dict[str, Any], prefix: str, origins: dict[str, str]
     return cls(**kwargs)
 
 
+# Read once, when this module (and so its dataclasses) is imported: a long-lived process (an
+# experiment runner evaluating run after run) keeps defaults that match the classes it
+# loaded, even when the checkout's default.toml gains a key while it runs.
+_DEFAULT_TEXT = resources.files("rant.core").joinpath("default.toml").read_text(encoding="utf-8")
+
+
 def default_dict() -> dict[str, Any]:
-    """The shipped defaults as a nested dict."""
-    text = resources.files("rant.core").joinpath("default.toml").read_text(encoding="utf-8")
-    return tomllib.loads(text)
+    """The shipped defaults (as this process imported them) as a fresh nested dict."""
+    return tomllib.loads(_DEFAULT_TEXT)
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -573,6 +579,10 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
         fail("agent.pf.alpha", "must be in [0, 1]")
     if not 0.0 < cfg.supervisor.evaporation <= 1.0:
         fail("supervisor.evaporation", "must be in (0, 1]")
+    if not 0.0 <= cfg.world.sensors.gps_dropout < 1.0:
+        fail("world.sensors.gps_dropout", "must be in [0, 1) (the fraction of fixes lost)")
+    if cfg.world.sensors.gps_outage_mean_s < 0:
+        fail("world.sensors.gps_outage_mean_s", "must be 0 (fixes lost one by one) or a time in s")
     if cfg.supervisor.evaporation_step_s < 0:
         fail("supervisor.evaporation_step_s", "must be 0 (one tick) or a positive time in s")
     if cfg.supervisor.snapshot_period_s <= 0:
