@@ -141,10 +141,10 @@ def test_load_experiment_frame(tmp_path: Path) -> None:
 
 
 def test_load_experiment_reads_a_committed_folder() -> None:
-    exp = rant.load_experiment(ROOT / "docs/results/coordination")
+    exp = rant.load_experiment(ROOT / "docs/results/coordination/default")
     assert exp.name == "coordination" and len(exp.seeds) == 20
     assert len(exp.frame) == 40
-    assert all(Path(p).parent == ROOT / "docs/results/coordination/runs"
+    assert all(Path(p).parent == ROOT / "docs/results/coordination/default/runs"
                for p in exp.frame["run_dir"])
 
 

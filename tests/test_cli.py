@@ -58,10 +58,39 @@ def test_config_show_prints_a_loadable_resolved_config(
     assert cfg.run.robots == 3 and cfg.agent.pf.alpha == 0.9
 
 
-def test_the_paper_preset_is_a_placeholder_without_values() -> None:
+def test_every_value_of_the_paper_preset_names_its_fitted_target() -> None:
+    """Each key of presets/paper.toml is a known key, differs from the default, and its line
+    says what it was fitted to (or why it is there), as issue 12 asks."""
     text = resources.files("rant.core").joinpath("presets/paper.toml").read_text()
-    assert tomllib.loads(text) == {} and "issue 12" in text
-    assert load_config(preset="paper") == load_config()
+    data = tomllib.loads(text)
+    cfg, base = load_config(preset="paper"), load_config()
+    assert cfg != base
+    lines = {ln.split("=")[0].strip(): ln for ln in text.splitlines()
+             if "=" in ln and not ln.lstrip().startswith("#")}
+    for section, table in data.items():
+        for sub, value in _leaves(table):
+            key = sub.split(".")[-1]
+            assert key in lines, f"{section}.{sub}"
+            line = lines[key]
+            assert "fitted to" in line or "paper" in line or "below" in line, line
+            got = _get(cfg, f"{section}.{sub}")
+            assert got == value and got != _get(base, f"{section}.{sub}"), (section, sub)
+
+
+def _leaves(table: dict, prefix: str = "") -> list:
+    out = []
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out += _leaves(v, f"{prefix}{k}.")
+        else:
+            out.append((f"{prefix}{k}", v))
+    return out
+
+
+def _get(cfg: object, dotted: str) -> object:
+    for part in dotted.split("."):
+        cfg = getattr(cfg, part)
+    return cfg
 
 
 def test_preset_order_defaults_preset_config_set(tmp_path: Path,
