@@ -24,6 +24,9 @@ from typing import Any, Literal, get_args, get_origin
 import tomli_w
 
 DEFAULT_SOURCE = "rant/core/default.toml"
+# The config layout this rant reads (``schema_version`` in default.toml says when it
+# changes). A file without the key is schema 1; a file with a higher one is refused.
+CONFIG_SCHEMA_VERSION = 1
 
 
 class ConfigError(ValueError):
@@ -43,6 +46,7 @@ class RunSection:
     coordination: bool
     run_id: str
     out: str
+    fallback_out: str
     agents_per_process: int
     deployment: Literal["processes", "one-process"]
 
@@ -322,6 +326,7 @@ class ExperimentsSection:
 
 @dataclass(frozen=True)
 class Config:
+    schema_version: int
     run: RunSection
     clock: ClockSection
     transport: TransportSection
@@ -494,6 +499,22 @@ def preset_dict(name: str) -> dict[str, Any]:
         raise ConfigError(f"{PRESET_SOURCE.format(name=name)}: not valid TOML: {exc}") from exc
 
 
+def check_schema(layer: dict[str, Any], source: str) -> None:
+    """Refuse ``layer`` (one file or override, as parsed) if it names a newer config schema.
+
+    Checked before the layer is merged: a newer file's renamed or new keys would otherwise
+    be reported one by one as unknown, hiding the one thing to mend.
+    """
+    version = layer.get("schema_version")
+    if isinstance(version, int) and not isinstance(version, bool) and (
+            version > CONFIG_SCHEMA_VERSION):
+        raise ConfigError(
+            f"{source}: written for config schema_version {version}, but this rant reads "
+            f"schema_version {CONFIG_SCHEMA_VERSION} and older; run it with the newer rant "
+            "that wrote it, or rewrite it for this one (keys and units: "
+            f"{DEFAULT_SOURCE}) and set schema_version = {CONFIG_SCHEMA_VERSION}")
+
+
 def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = (),
                 preset: str | None = None) -> Config:
     """Defaults < ``preset`` (shipped TOML) < the file at ``path`` < ``section.key=value``."""
@@ -509,9 +530,11 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
             raise ConfigError(f"config file {p} does not exist") from exc
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+        check_schema(user, str(p))
         _merge(data, user, str(p), "", origin)
     for text in overrides:
         keys, value = parse_override(text)
+        check_schema(_nest(keys, value), f"override '{text}'")
         _merge(data, _nest(keys, value), f"override '{text}'", "", origin)
     cfg = _build(Config, data, "", origin)
     _check(cfg, origin)
@@ -524,6 +547,9 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
     def fail(key: str, msg: str) -> None:
         raise ConfigError(f"{origin.get(key, DEFAULT_SOURCE)}: '{key}' {msg}")
 
+    if not 1 <= cfg.schema_version <= CONFIG_SCHEMA_VERSION:
+        fail("schema_version", f"must be between 1 and {CONFIG_SCHEMA_VERSION} (the config "
+             f"layouts this rant reads), got {cfg.schema_version}")
     if not 1 <= cfg.run.robots <= 500:
         fail("run.robots", f"must be between 1 and 500, got {cfg.run.robots}")
     if cfg.run.agents_per_process < 1:
@@ -607,7 +633,8 @@ def config_from_dict(data: dict[str, Any], source: str = "dict") -> Config:
 # is not the one its seed and config name; a key added to the schema is checked unless it
 # is listed here.
 PER_PROCESS_KEYS = frozenset({
-    "run.out", "run.agents_per_process", "run.deployment",
+    "schema_version",  # the file's layout, not the run: configs of two layouts may agree
+    "run.out", "run.fallback_out", "run.agents_per_process", "run.deployment",
     "transport.*",
     "clock.startup_timeout_s", "clock.message_timeout_s", "clock.hello_period_s",
     "clock.rejoin_hello_period_s", "clock.ready_repeat_s", "clock.progress_period_s",
@@ -659,6 +686,7 @@ def config_from_toml(text: str, overrides: typing.Sequence[str] = (),
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    check_schema(data, source)
     base = default_dict()
     origin: dict[str, str] = {}
     _merge(base, data, source, "", origin)

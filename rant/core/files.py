@@ -7,6 +7,7 @@ one folder is atomic on POSIX.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 from typing import Any
@@ -15,8 +16,13 @@ from typing import Any
 def write_atomic(path: Path, data: bytes | str) -> Path:
     """Write ``data`` (text as UTF-8, no newline translation) to ``path`` atomically."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
-    tmp.replace(path)
+    try:
+        tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
+        tmp.replace(path)
+    except OSError:  # a full disk or a folder gone: leave no half-written sibling behind
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
     return path
 
 

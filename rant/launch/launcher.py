@@ -474,9 +474,11 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     waits for it, and its death never ends the run. Raises :class:`LaunchError` if a child
     fails to start; ``KeyboardInterrupt`` is handled: children stopped, results written.
     """
+    from rant.launch.preflight import preflight, save_results
+
     stream = stream or sys.stderr
     out = Path(cfg.run.out)
-    out.mkdir(parents=True, exist_ok=True)
+    preflight(cfg, world_listen, connect)  # BadEnvironment before any child starts
     (out / "config.toml").write_text(cfg.to_toml())
     topo = (Topology.from_listen(world_listen) if world_listen
             else Topology(free_tcp_endpoint(), free_tcp_endpoint()))
@@ -509,15 +511,22 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     wall = time.monotonic() - t0
     from world.journal import recover
 
-    if recover(out):
-        error = error or "world died: true trajectories recovered from its journal"
+    try:
+        if recover(out):
+            error = error or "world died: true trajectories recovered from its journal"
+    except OSError as exc:  # the run folder stopped taking writes: results still go out
+        error = error or f"world died: its journal could not be rebuilt in {out} ({exc})"
     # A run that never started has nothing to evaluate: no "evaluation failed" after the
     # start-up error that says what went wrong.
     results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error,
                                evaluate=evaluate if mission.started or _ticked(out) else None,
                                supervisor_restarts=mission.supervisor_restarts)
-    write_json_atomic(out / "results.json", results)
-    write_json_atomic(out / "runtime.json", runtime_facts(out))
+    spare = save_results(cfg, out, {"results.json": results,
+                                    "runtime.json": runtime_facts(out)})
+    if spare is not None:  # the run folder refused them: the error says where they are
+        error = (f"{error}; " if error else "") + (
+            f"the run folder {out} stopped taking writes: results written to "
+            f"{spare / 'results.json'} instead")
     if error is not None:
         raise LaunchError(error)
     if not quiet:

@@ -66,3 +66,35 @@ class Topology:
     def agent_args(self) -> tuple[list[str], list[str]]:
         """(listen, connect) of an agent: no listener, so agents never mesh with each other."""
         return [], [self.world_local, self.supervisor_local]
+
+
+def bind_error(endpoint: str) -> OSError | None:
+    """Why a listener on ``endpoint`` (``proto/host:port``) could not be opened now, or None.
+
+    Binds a socket as Zenoh's listener would (``SO_REUSEADDR``, so a port in TIME_WAIT is
+    free, one that another socket listens on is not) and closes it at once. ``tcp`` and
+    ``tls`` bind a TCP port, ``udp`` a UDP one; other protocols (unix sockets, QUIC...)
+    are not checked (None).
+    """
+    import socket
+
+    proto, _, rest = endpoint.partition("/")
+    host, _, port = rest.rpartition(":")
+    kind = {"tcp": socket.SOCK_STREAM, "tls": socket.SOCK_STREAM, "udp": socket.SOCK_DGRAM}
+    if proto not in kind or not port.isdigit():
+        return None
+    host = host.strip("[]")
+    try:
+        infos = socket.getaddrinfo(host, int(port), type=kind[proto])
+    except OSError as exc:
+        return exc
+    family, socktype, protocol, _, address = infos[0]
+    with socket.socket(family, socktype, protocol) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+            if socktype == socket.SOCK_STREAM:
+                probe.listen(1)
+        except OSError as exc:
+            return exc
+    return None
