@@ -18,7 +18,7 @@ from typing import Any
 from rant.app.cli import HelpFormatter, add_version, config_help, label_sets, load_or_error
 from rant.core.config import Config, available_presets, load_config, override
 from rant.launch.launcher import LaunchError, resolve
-from rant.launch.preflight import BadEnvironment
+from rant.launch.preflight import BadEnvironmentError
 from rant.net.lifecycle import install_signal_handlers
 from rant.net.topology import Topology
 
@@ -220,7 +220,7 @@ def run_parsed(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     try:
         results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
                               world_listen=args.listen, connect=args.connect, viewer=viewer)
-    except BadEnvironment as exc:  # found before any child started: one line, exit 2
+    except BadEnvironmentError as exc:  # found before any child started: one line, exit 2
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
     except LaunchError as exc:

@@ -478,7 +478,7 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
 
     stream = stream or sys.stderr
     out = Path(cfg.run.out)
-    preflight(cfg, world_listen, connect)  # BadEnvironment before any child starts
+    preflight(cfg, world_listen, connect)  # BadEnvironmentError before any child starts
     (out / "config.toml").write_text(cfg.to_toml())
     topo = (Topology.from_listen(world_listen) if world_listen
             else Topology(free_tcp_endpoint(), free_tcp_endpoint()))

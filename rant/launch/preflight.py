@@ -3,8 +3,8 @@
 A bad environment is not a bad run: a run folder that cannot be written (a parent that is
 a file, a read-only or full disk), a listen port already taken, a run id that a live run
 on the same network already uses. Each is found here, in the launcher's own process,
-before a single child is spawned, and raised as :class:`BadEnvironment`: one line saying
-what is wrong and how to mend it (``launch.py`` exits 2 on it). A config written for a
+before a single child is spawned, and raised as :class:`BadEnvironmentError`: one line
+saying what is wrong and how to mend it (``launch.py`` exits 2 on it). A config written for a
 newer config schema is refused earlier, by the loader (``rant.core.config``).
 
 Mid-run, a run folder that stops taking writes (the disk filled, the folder went away)
@@ -14,8 +14,10 @@ folder instead and says where (:func:`fallback_folder`).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
+import socket
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -31,7 +33,7 @@ PROBE_BYTES = 64 * 1024  # bytes ; a probe as large as a few ticks of journals, 
 # a few free blocks left (full in all but name) fails here, not at tick 3
 
 
-class BadEnvironment(LaunchError):
+class BadEnvironmentError(LaunchError):
     """The machine or network cannot host this run; the message says what to change."""
 
 
@@ -52,7 +54,7 @@ def _why(exc: OSError) -> str:
 
 
 def check_run_folder(out: Path) -> None:
-    """Create ``out`` and prove it takes a write and a sync; :class:`BadEnvironment` if not.
+    """Create ``out`` and prove it takes a write and a sync; :class:`BadEnvironmentError` if not.
 
     Permissions are not read (root writes through them, ACLs and read-only mounts are not in
     the mode bits): the probe writes :data:`PROBE_BYTES`, syncs them and removes the file.
@@ -61,9 +63,10 @@ def check_run_folder(out: Path) -> None:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise BadEnvironment(f"run folder {out} cannot be created: {_why(exc)}; {mend}") from None
+        raise BadEnvironmentError(
+            f"run folder {out} cannot be created: {_why(exc)}; {mend}") from None
     if not out.is_dir():
-        raise BadEnvironment(f"run folder {out} is a file, not a folder; {mend}")
+        raise BadEnvironmentError(f"run folder {out} is a file, not a folder; {mend}")
     probe = out / PROBE
     try:
         fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
@@ -76,15 +79,13 @@ def check_run_folder(out: Path) -> None:
             os.close(fd)
     except OSError as exc:
         full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
-        raise BadEnvironment(
+        raise BadEnvironmentError(
             f"run folder {out} cannot be written: {_why(exc)}; "
             + ("free some space or pick a folder on another disk with --out DIR" if full
                else mend)) from None
     finally:
-        try:
+        with contextlib.suppress(OSError):
             probe.unlink()
-        except OSError:
-            pass
 
 
 def check_ports(topo: Topology, deployment: str) -> None:
@@ -104,7 +105,7 @@ def check_ports(topo: Topology, deployment: str) -> None:
             mend = ("stop what holds it (`ss -ltnp 'sport = :" + port + "'` names it) or give "
                     "--listen another port whose next port is free too, or leave --listen "
                     "out for two free loopback ports")
-        elif exc.errno == errno.EADDRNOTAVAIL or isinstance(exc, OSError) and exc.errno is None:
+        elif exc.errno == errno.EADDRNOTAVAIL or isinstance(exc, socket.gaierror):
             what = f"{host} is not an address of this machine"
             mend = "listen on one of its addresses, or 0.0.0.0 for all of them"
         elif exc.errno == errno.EACCES:
@@ -113,7 +114,7 @@ def check_ports(topo: Topology, deployment: str) -> None:
         else:
             what = f"cannot listen on {endpoint}: {exc.strerror or exc}"
             mend = "check the address and port"
-        raise BadEnvironment(f"--listen {topo.world}: {what}; {mend}")
+        raise BadEnvironmentError(f"--listen {topo.world}: {what}; {mend}")
 
 
 def check_run_id(cfg: Config, connect: Sequence[str]) -> None:
@@ -141,7 +142,7 @@ def check_run_id(cfg: Config, connect: Sequence[str]) -> None:
             if reply.ok is not None and (token := keys.parse_alive(str(reply.ok.key_expr))):
                 holders.append("/".join(token))
     if holders:
-        raise BadEnvironment(
+        raise BadEnvironmentError(
             f"run id {rid!r} is already in use by a live run reachable at "
             f"{', '.join(connect)} (its {', '.join(sorted(holders)[:3])} "
             f"{'answer' if len(holders) > 1 else 'answers'}); give this run another id with "
