@@ -24,7 +24,7 @@ from rant.core.config import Config, ConfigError, config_diff, config_digest, co
 from rant.core.contract import Mind
 from rant.core.keys import Keys
 from rant.core.messages import Codec, EnvState, Hello, Ready, Sensors, Stop
-from rant.net.lifecycle import WorldGoneError, run_dir, run_id
+from rant.net.lifecycle import WorldGoneError, run_dir, run_id, sealed_since
 from rant.net.radio import put, write_stats
 from rant.net.reactor import serve
 from rant.net.runconfig import query_runs
@@ -205,7 +205,7 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
          mind_factory: Callable[[Config, int], Mind] | None = None) -> int:
     """Run agent ``robot`` (or several robots in one process); returns an exit code."""
     robots = [robot] if isinstance(robot, int) else list(robot)
-    out = run_dir(cfg)
+    out, born = run_dir(cfg), time.time()
     minds = {r: (mind_factory or default_mind)(cfg, r) for r in robots}
     code = 0
     t0 = time.monotonic()
@@ -227,7 +227,10 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
             log.error("robot %s: error: %s", name, exc)
             code = 2
         finally:
-            if code != 2:  # a refused agent was never in the run: its files would be noise
+            if sealed_since(out, born):  # resumed after the run was finished without it
+                log.warning("robot %s: the run folder %s was finished while this agent was "
+                            "silent: stale, writing nothing", name, out)
+            elif code != 2:  # a refused agent was never in the run: its files would be noise
                 finish(host, minds, out, time.monotonic() - t0)
     return code
 

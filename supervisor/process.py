@@ -22,7 +22,7 @@ from rant.core.contract import Judge
 from rant.core.keys import Keys
 from rant.core.messages import Codec, Hello, Resync, Stop, SupervisorDone
 from rant.core.rng import stream
-from rant.net.lifecycle import WorldGoneError, begin_loop, run_dir, run_id
+from rant.net.lifecycle import WorldGoneError, begin_loop, run_dir, run_id, sealed_since
 from rant.net.radio import Counters, Radio, counted, write_stats
 from rant.net.reactor import serve
 from rant.net.roster import Roster
@@ -38,6 +38,13 @@ from supervisor.checkpoint import (
     save_snapshot,
 )
 from supervisor.environment import env_state, write_environment_state
+from supervisor.generation import (
+    EXIT_SUPERSEDED,
+    StaleGuard,
+    SupersededError,
+    claim,
+    wait_for_listeners,
+)
 from supervisor.handshake import Handshake
 from supervisor.inbox import TickInbox
 from supervisor.timeline import MapTimeline
@@ -65,6 +72,9 @@ class SupervisorProcess:
         self.resumed: dict[str, int] | None = None
         self.radio_wait: Deadline | None = None
         self.last_done: tuple[int, bytes] | None = None  # the last finished tick's done
+        # Set by main: after a gap, is this still the run's supervisor? (None: no check,
+        # as in the one-process deployment, where no one can replace a role.)
+        self.guard: StaleGuard | None = None
         self.checkpoint_every = max(1, round(cfg.faults.checkpoint_period_s / cfg.clock.period_s))
         self.handshake = Handshake(cfg, node, k, self.env)
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
@@ -77,8 +87,15 @@ class SupervisorProcess:
         node.subscribe(k.hello("world"), "hello")
         node.declare_alive(k.alive("supervisor"))
 
+    def awake(self) -> None:
+        """Before acting on anything: step aside (SupersededError) if, while this process
+        was silent, a newer supervisor took over (supervisor.generation)."""
+        if self.guard is not None:
+            self.guard.step()
+
     def handle(self, item: Inbound) -> None:
         """Route one inbound sample into the inbox, the roster or the handshake."""
+        self.awake()
         if item.topic in TOPICS:
             sender = self.keys.robot_of(item.key) if item.topic != "tick" else None
             self.inbox.accept(TOPICS[item.topic], item.payload, sender)
@@ -105,6 +122,7 @@ class SupervisorProcess:
 
     def advance(self) -> bool:
         """Handle the next tick if its messages are all here; True if something moved."""
+        self.awake()
         started = self.inbox.barriers.started()
         if self.stop is not None or self.phase == OVER:
             self.phase = OVER
@@ -168,12 +186,14 @@ class SupervisorProcess:
                               hotspots=self.judge.hotspots_found)
         payload = counted(self.keys.supervisor_done(), done, self.counters)
         self.last_done = (t, payload)
+        self.awake()  # a pause inside the judge: nothing of this tick goes out or to disk
         if publish:
             self.pub_done.put(payload)
         self.tick = self.ticks_done = t + 1
         self.radio_wait = None
         self.timeline.after_tick(self.tick, self.judge)
         if self.inbox.journal is not None:  # None while replaying: those records exist already
+            self.awake()
             self.inbox.journal.add(KIND_DONE, np.asarray(live, "<i4").tobytes(), t)
             if self.tick % self.checkpoint_every == 0:
                 save_snapshot(self.run_dir, recovery.snapshot(self))
@@ -181,6 +201,7 @@ class SupervisorProcess:
 
     def idle(self, timed_out: bool) -> None:
         """Timers: hellos until the first tick, the startup timeout, the world's loss."""
+        self.awake()
         if self.phase == HELLO and self.stop is None:
             self.handshake.until_first_tick()
         elif self.phase == RUN and self.stop is None and not self.world_alive:
@@ -216,9 +237,19 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
          judge_factory: Callable[[Config], Judge] | None = None, resume: bool = False) -> int:
     """Run the supervisor for one mission; returns a process exit code.
 
-    ``resume``: carry on a run in progress from the checkpoint in its run folder.
+    ``resume``: carry on a run in progress from the checkpoint in its run folder, once the
+    supervisor it replaces has let go of the listen port (supervisor.generation). Exit
+    code 5: superseded by a newer supervisor while this one was silent; it wrote nothing.
     """
-    out, code, t0 = run_dir(cfg), 0, time.monotonic()
+    out, code, t0, born = run_dir(cfg), 0, time.monotonic(), time.time()
+    generation = claim(out)  # from here on an older supervisor steps aside when it resumes
+    if resume:
+        try:
+            wait_for_listeners(listen, cfg.faults.supervisor_restart_timeout_s,
+                               cfg.clock.launcher_poll_s)
+        except TimeoutError as exc:
+            log.error("supervisor: %s", exc)
+            return 3
     write_environment_state(cfg, out)
     judge = (judge_factory or default_judge)(cfg)
     with Node(make_config(cfg.transport, listen, connect, "supervisor",
@@ -227,6 +258,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
         if resume:
             recovery.resume(proc, recover(out))
         proc.inbox.journal = Journal(out, append=resume)
+        proc.guard = StaleGuard(out, generation, cfg.faults.stall_timeout_s)
         try:
             proc.run()
         except KeyboardInterrupt:
@@ -234,8 +266,19 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
         except (WorldGoneError, TimeoutError) as exc:
             log.error("supervisor: %s", exc)
             code = 4
+        except SupersededError as exc:
+            log.warning("%s", exc)
+            code = EXIT_SUPERSEDED
         finally:
-            finish(proc, out, time.monotonic() - t0)
+            if proc.guard.superseded():  # its outputs are the newer supervisor's to write
+                code = EXIT_SUPERSEDED
+                proc.inbox.journal.close()
+            elif sealed_since(out, born):  # the run was finished while this one was silent
+                log.warning("the run folder %s was finished while this supervisor was "
+                            "silent: stale, writing nothing", out)
+                proc.inbox.journal.close()
+            else:
+                finish(proc, out, time.monotonic() - t0)
     return code
 
 

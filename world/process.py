@@ -23,7 +23,7 @@ from rant.core.keys import Keys
 from rant.core.messages import Codec, Ready, SupervisorDone
 from rant.core.messages import WheelCmd as Cmd
 from rant.net.barrier import Barrier
-from rant.net.lifecycle import begin_loop, run_dir, run_id
+from rant.net.lifecycle import begin_loop, run_dir, run_id, sealed_since
 from rant.net.radio import Counters, write_stats
 from rant.net.reactor import serve
 from rant.net.roster import Roster
@@ -183,7 +183,7 @@ class WorldProcess:
 def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
          sim_factory: Callable[[Config], Sim] | None = None) -> int:
     """Run the world for one mission; returns a process exit code."""
-    out, t0 = run_dir(cfg), time.monotonic()
+    out, t0, born = run_dir(cfg), time.monotonic(), time.time()
     sim = (sim_factory or default_sim)(cfg)
     with Node(make_config(cfg.transport, listen, connect, "world",
                           cfg.faults.stall_timeout_s)) as node:
@@ -198,8 +198,13 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
                 log.error("%s", exc)
             proc.announce_stop("interrupted")
         finally:
-            finish(proc, out, time.monotonic() - t0)
-            linger(proc, cfg.faults.stop_linger_s)
+            if sealed_since(out, born):  # resumed after the run was finished without it
+                log.warning("the run folder %s was finished while this world was silent: "
+                            "stale, writing nothing", out)
+                proc.ticker.truth.abandon()
+            else:
+                finish(proc, out, time.monotonic() - t0)
+                linger(proc, cfg.faults.stop_linger_s)
     return code
 
 

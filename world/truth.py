@@ -48,3 +48,10 @@ class TruthRecorder:
         if self.journal is not None:
             self.journal.close()
             self.journal.path.unlink(missing_ok=True)
+
+    def abandon(self) -> None:
+        """Close the journal and write nothing: the run folder is another's now (a stale
+        world resumed after the run was finished, rant.net.lifecycle.sealed_since)."""
+        if self.journal is not None:
+            self.journal.close()
+            self.journal = None

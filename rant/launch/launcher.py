@@ -224,17 +224,25 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
 
     keys = Keys(run_id(cfg))
     codec = Codec(cfg.run.robots)
-    with Node(make_config(cfg.transport, [], [topo.world_local], "observer",
+    world = mission.get("world") or mission.get("mission")
+    supervisor = mission.get("supervisor") or world
+    assert world is not None and supervisor is not None
+    # Processes deployment: also link to the supervisor, to see its token go while its
+    # process lives on (paused past the stall timeout: replaced, see Silence).
+    dial = [topo.world_local] + ([topo.supervisor_local] if supervisor is not world else [])
+    with Node(make_config(cfg.transport, [], dial, "observer",
                           cfg.faults.stall_timeout_s)) as node:
         node.subscribe(keys.progress(), "progress")
-        world = mission.get("world") or mission.get("mission")
-        supervisor = mission.get("supervisor") or world
-        assert world is not None and supervisor is not None
+        node.subscribe(keys.stop(), "stop")
+        node.watch_alive(keys.alive("supervisor"))
+        silence = Silence(cfg.faults.kill_grace_s)
         started = False
         restarts = 0
         while world.alive():
             item = node.next(cfg.clock.launcher_poll_s)
-            if item is not None:
+            if item is not None and item.topic in ("alive", "stop"):
+                silence.on(item.topic, item.alive)
+            elif item is not None:
                 msg = codec.decode(ProgressMsg, item.payload)
                 if isinstance(msg, ProgressMsg):
                     started = mission.started = True
@@ -273,6 +281,24 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 mission.supervisor_restarts.append({
                     "exit_code": code, "wall_s": round(time.monotonic() - progress.t0, 3),
                     "cause": exit_cause(code, supervisor.log)})
+                silence.clear()
+                supervisor = mission.spawn("supervisor", "supervisor",
+                                           [*mission.supervisor_flags, "--resume"], again=True)
+            elif (supervisor is not world and started and silence.past()
+                  and supervisor.alive() and world.alive()):
+                # Alive but silent past faults.stall_timeout_s (its token went, its process
+                # did not): replace it now. The old one stays a child (stop_all ends it) and
+                # steps aside by itself if it resumes (supervisor.generation).
+                if restarts >= cfg.faults.supervisor_restarts:
+                    raise LaunchError("supervisor silent past faults.stall_timeout_s and no "
+                                      f"restarts left; see {supervisor.log}")
+                restarts += 1
+                silence.clear()
+                supervisor.name = f"supervisor-stale-{restarts}"
+                mission.supervisor_restarts.append({
+                    "exit_code": None, "wall_s": round(time.monotonic() - progress.t0, 3),
+                    "cause": "silent past faults.stall_timeout_s (paused or hung): replaced "
+                             "while it lives; it steps aside if it resumes"})
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
         code = world.proc.returncode
@@ -282,10 +308,45 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             raise LaunchError(f"world exited with code {code}; see {world.log}")
 
 
+class Silence:
+    """The launcher's view of the supervisor's liveliness token: gone, and for how long.
+
+    A token that goes while its process lives on for ``faults.kill_grace_s`` more is a
+    silent process (paused, hung), not one that is ending; after the run's STOP a token
+    going is the supervisor's clean exit and never counts. Only a token seen since the
+    current supervisor was started can go (a dead predecessor's late DELETE is not its).
+    """
+
+    def __init__(self, grace_s: float) -> None:
+        self.grace_s = grace_s
+        self.gone_at: float | None = None
+        self.seen = False
+        self.stopping = False
+
+    def on(self, topic: str, alive: bool) -> None:
+        """A token change (``alive``) or the run's STOP (``stop``)."""
+        if topic == "stop":
+            self.stopping = True
+        elif alive:
+            self.seen, self.gone_at = True, None
+        elif self.seen and self.gone_at is None:
+            self.gone_at = time.monotonic()
+
+    def past(self) -> bool:
+        """True once the token has been gone ``grace_s`` with no STOP."""
+        return (not self.stopping and self.gone_at is not None
+                and time.monotonic() - self.gone_at >= self.grace_s)
+
+    def clear(self) -> None:
+        """A new supervisor was started: wait for its token anew."""
+        self.gone_at, self.seen = None, False
+
+
 # What the process shells' exit codes mean (rant.net.flags, each process's main).
 EXIT_MEANING = {1: "crashed (uncaught error)", 2: "stopped on a config or argument error",
                 3: "timed out joining",
                 4: "lost the world (its token went: gone, or silent past faults.stall_timeout_s)",
+                5: "stepped aside for a newer supervisor (superseded while silent)",
                 130: "interrupted (SIGTERM or SIGINT)"}
 
 

@@ -100,10 +100,11 @@ class SupervisorResume(_Block, frozen=True, kw_only=True):
 
 class SupervisorRestart(_Block, frozen=True, kw_only=True):
     """A supervisor that ended mid-run (any way but a clean stop), restarted by the
-    launcher with ``--resume``: its exit code (negative: the signal), when (wall seconds
-    since launch) and why in words (``rant.launch.launcher.exit_cause``)."""
+    launcher with ``--resume``: its exit code (negative: the signal; None: it had not
+    exited, it was silent past ``faults.stall_timeout_s`` and replaced while alive), when
+    (wall seconds since launch) and why in words (``rant.launch.launcher.exit_cause``)."""
 
-    exit_code: int
+    exit_code: int | None
     wall_s: float
     cause: str = ""
 

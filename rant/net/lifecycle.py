@@ -47,6 +47,22 @@ def run_dir(cfg: Config) -> Path:
     return path
 
 
+RESULTS = "results.json"  # the launcher writes it last, once every child it started stopped
+
+
+def sealed_since(out: Path, born_wall: float) -> bool:
+    """True if the run folder ``out`` was finished after ``born_wall`` (``time.time()``
+    when this process started): ``results.json`` was written since, so the launcher has
+    stopped every child it knew, and a process still running is a stale one (paused past
+    every timeout, resumed late). Such a process writes nothing into the finished folder.
+    Reusing a folder is safe: an earlier run's results.json is older than the process.
+    """
+    try:
+        return (out / RESULTS).stat().st_mtime >= born_wall
+    except OSError:
+        return False
+
+
 _loop_cpu0: list[float] = []  # CPU seconds when this process's tick loop began, once
 
 
