@@ -212,9 +212,16 @@ def secure_listen(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
 
 def run_parsed(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """Run the mission ``args`` describe; the process exit code."""
-    from rant.analysis.mission import run_mission
+    from rant.launch.preflight import preflight
 
     cfg = check(args, parser)
+    try:  # before the analysis imports (seconds): a bad environment is said at once
+        preflight(cfg, args.listen, args.connect)
+    except BadEnvironmentError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    from rant.analysis.mission import run_mission
+
     viewer, fallback = live_viewer(args)
     install_signal_handlers((signal.SIGTERM,))  # SIGTERM stops the mission as Ctrl-C does
     try:
