@@ -250,6 +250,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
         except TimeoutError as exc:
             log.error("supervisor: %s", exc)
             return 3
+        except KeyboardInterrupt:  # the run ended while this one waited: nothing to write
+            return 130
     write_environment_state(cfg, out)
     judge = (judge_factory or default_judge)(cfg)
     with Node(make_config(cfg.transport, listen, connect, "supervisor",

@@ -219,7 +219,7 @@ def test_a_supervisor_steps_aside_only_after_a_gap_and_a_newer_generation(
     guard.step()  # no gap: the file is not read (a live process cannot have been replaced)
     assert guard.superseded()
     guard.seen -= 16.0  # as if the process had been stopped for 16 s (> half the timeout)
-    with pytest.raises(SupersededError, match="generation 1 .* generation 2: stepping aside"):
+    with pytest.raises(SupersededError, match=r"generation 1 .* generation 2: stepping aside"):
         guard.step()
     fresh = StaleGuard(tmp_path, 2, stall_timeout_s=30.0)
     fresh.seen -= 100.0
@@ -327,6 +327,12 @@ DURATION_S = 12.0  # s (simulated) ; 375 ticks
 AT_TICK = 100  # the fault comes once the world reports this tick
 
 
+def _generation(out: Path) -> int:
+    from supervisor.generation import current
+
+    return current(out)
+
+
 def _supervisor_run(out: Path, run_id: str, fault: str) -> dict[str, Any]:
     """A 3-robot run whose supervisor is, at tick :data:`AT_TICK`, killed (``kill``) or
     paused until its replacement has started, then resumed (``pause``)."""
@@ -338,12 +344,13 @@ def _supervisor_run(out: Path, run_id: str, fault: str) -> dict[str, Any]:
             os.kill(old, signal.SIGKILL)
         else:
             os.kill(old, signal.SIGSTOP)
-            try:  # the launcher sees its token go and starts a replacement beside it
-                end = time.monotonic() + 60
-                while pids(out).get("supervisor") == old:
-                    assert time.monotonic() < end, "no replacement within 60 s"
-                    with contextlib.suppress(TimeoutError):  # pids.json has no event: look
-                        obs.wait_tick(1 << 30, timeout=0.2)  # again after 0.2 s of messages
+            try:  # the launcher sees its token go and starts a replacement beside it,
+                # which claims generation 2 (files have no event: look every 0.2 s)
+                end = time.monotonic() + 90
+                while _generation(out) < 2:
+                    assert time.monotonic() < end, "no replacement claimed the run in 90 s"
+                    with contextlib.suppress(TimeoutError):  # take messages meanwhile
+                        obs.wait_tick(1 << 30, timeout=0.2)
                 assert pids(out)["supervisor-stale-1"] == old
             finally:
                 os.kill(old, signal.SIGCONT)

@@ -228,9 +228,10 @@ def test_a_role_paused_within_the_stall_timeout_is_waited_for(
 @pytest.mark.slow
 def test_a_supervisor_paused_past_the_stall_timeout_is_restarted(tmp_path: Path) -> None:
     """Past the stall timeout the supervisor is handled as dead: the world waits for a new
-    one; the paused one, resumed, finds the world gone and exits 4, and the launcher
-    restarts it with --resume (the policy is about the role, not the exit path), so the
-    run completes with the restart and its cause in results.json."""
+    one, and the launcher, seeing its token gone while the process is stopped, starts one
+    with --resume at once; the paused one, resumed, finds a newer generation and steps
+    aside (tests/test_environment.py has the details), so the run completes with the
+    restart and its cause in results.json."""
     with observed_launch(tmp_path, "stall-past", 3, "--duration", str(DURATION_S), "--set",
                          "faults.stall_timeout_s=2.0") as (obs, proc):
         obs.wait_tick(PAUSE_AT_TICK, timeout=120)
@@ -241,11 +242,11 @@ def test_a_supervisor_paused_past_the_stall_timeout_is_restarted(tmp_path: Path)
     assert res["stop_reason"] == "time_limit" and res["ticks"] == round(DURATION_S / PERIOD_S)
     assert res["robots_lost"] == []
     (restart,) = res["supervisor_restarts"]
-    assert restart["exit_code"] == 4 and restart["cause"].startswith("lost the world")
+    assert restart["exit_code"] is None and restart["cause"].startswith("silent past")
     # The world lost it and got a supervisor back (the old one may relink for a moment
     # before it finds the world gone, and be lost again).
     events = [e["event"] for e in res["supervisor_events"]]
     assert events[0] == "lost" and events[-1] == "rejoined" and set(events) == {
         "lost", "rejoined"}
     assert res["supervisor_resumed"] is not None
-    assert pids(tmp_path)["supervisor"] != first
+    assert pids(tmp_path)["supervisor"] != first == pids(tmp_path)["supervisor-stale-1"]

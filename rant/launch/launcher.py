@@ -285,8 +285,8 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
             elif (supervisor is not world and started and silence.past()
-                  and supervisor.alive() and world.alive()):
-                # Alive but silent past faults.stall_timeout_s (its token went, its process
+                  and supervisor.alive() and world.alive() and stopped(supervisor.proc.pid)):
+                # Stopped and silent past faults.stall_timeout_s (its token went, its process
                 # did not): replace it now. The old one stays a child (stop_all ends it) and
                 # steps aside by itself if it resumes (supervisor.generation).
                 if restarts >= cfg.faults.supervisor_restarts:
@@ -306,6 +306,25 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
             raise LaunchError(start_failure(mission, world))
         if code not in (0, 130):
             raise LaunchError(f"world exited with code {code}; see {world.log}")
+
+
+def stopped(pid: int) -> bool:
+    """True if process ``pid`` is stopped (SIGSTOP, a debugger: state T or t in /proc).
+
+    A token that goes while its process lives is one whose Zenoh threads stopped too: a
+    process hung in Python keeps its links (Zenoh's own threads send the keep-alives), so
+    a stopped process is the one that matters. Asking also rules out a token event that
+    was another process's: every supervisor holds the same key, and a stale one that
+    relinks and leaves sends a DELETE its running replacement must not be blamed for.
+    Without /proc (not Linux) the token alone decides.
+    """
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rpartition(")")[2].split()[0] in ("T", "t")
+    except FileNotFoundError:
+        return not Path("/proc/self/stat").exists()
+    except (OSError, IndexError):
+        return False
 
 
 class Silence:
