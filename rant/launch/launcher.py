@@ -297,8 +297,8 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 supervisor.name = f"supervisor-stale-{restarts}"
                 mission.supervisor_restarts.append({
                     "exit_code": None, "wall_s": round(time.monotonic() - progress.t0, 3),
-                    "cause": "silent past faults.stall_timeout_s (paused or hung): replaced "
-                             "while it lives; it steps aside if it resumes"})
+                    "cause": "silent past faults.stall_timeout_s (its process stopped): "
+                             "replaced while it lives; it steps aside if it resumes"})
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
         code = world.proc.returncode
