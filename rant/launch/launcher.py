@@ -97,7 +97,11 @@ class Mission:
                 start_new_session=True, env={**os.environ, "RUST_LOG": "error"})
         child = Child(name, proc, log)
         self.children.append(child)
-        write_json_atomic(self.out / "pids.json", {c.name: c.proc.pid for c in self.children})
+        try:
+            write_json_atomic(self.out / "pids.json", {c.name: c.proc.pid for c in self.children})
+        except OSError as exc:  # mid-run (a restart): the run ends, its results go elsewhere
+            raise LaunchError(f"{name} started, but the run folder {self.out} refused "
+                              f"pids.json ({exc.strerror or exc})") from None
         return child
 
     def get(self, name: str) -> Child | None:
