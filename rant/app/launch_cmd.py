@@ -18,6 +18,7 @@ from typing import Any
 from rant.app.cli import HelpFormatter, add_version, config_help, label_sets, load_or_error
 from rant.core.config import Config, available_presets, load_config, override
 from rant.launch.launcher import LaunchError, resolve
+from rant.launch.preflight import BadEnvironmentError
 from rant.net.lifecycle import install_signal_handlers
 from rant.net.topology import Topology
 
@@ -211,14 +212,24 @@ def secure_listen(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
 
 def run_parsed(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """Run the mission ``args`` describe; the process exit code."""
-    from rant.analysis.mission import run_mission
+    from rant.launch.preflight import preflight
 
     cfg = check(args, parser)
+    try:  # before the analysis imports (seconds): a bad environment is said at once
+        preflight(cfg, args.listen, args.connect)
+    except BadEnvironmentError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    from rant.analysis.mission import run_mission
+
     viewer, fallback = live_viewer(args)
     install_signal_handlers((signal.SIGTERM,))  # SIGTERM stops the mission as Ctrl-C does
     try:
         results = run_mission(cfg, quiet=args.quiet, no_agents=args.no_agents,
                               world_listen=args.listen, connect=args.connect, viewer=viewer)
+    except BadEnvironmentError as exc:  # found before any child started: one line, exit 2
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
     except LaunchError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 1

@@ -28,6 +28,7 @@ from rant.launch.results import (
     print_summary,
     runtime_facts,
 )
+from rant.launch.silence import Silence, stopped
 from rant.net.topology import Topology
 from rant.net.transport import free_tcp_endpoint
 
@@ -97,7 +98,11 @@ class Mission:
                 start_new_session=True, env={**os.environ, "RUST_LOG": "error"})
         child = Child(name, proc, log)
         self.children.append(child)
-        write_json_atomic(self.out / "pids.json", {c.name: c.proc.pid for c in self.children})
+        try:
+            write_json_atomic(self.out / "pids.json", {c.name: c.proc.pid for c in self.children})
+        except OSError as exc:  # mid-run (a restart): the run ends, its results go elsewhere
+            raise LaunchError(f"{name} started, but the run folder {self.out} refused "
+                              f"pids.json ({exc.strerror or exc})") from None
         return child
 
     def get(self, name: str) -> Child | None:
@@ -224,17 +229,25 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
 
     keys = Keys(run_id(cfg))
     codec = Codec(cfg.run.robots)
-    with Node(make_config(cfg.transport, [], [topo.world_local], "observer",
+    world = mission.get("world") or mission.get("mission")
+    supervisor = mission.get("supervisor") or world
+    assert world is not None and supervisor is not None
+    # Processes deployment: also link to the supervisor, to see its token go while its
+    # process lives on (paused past the stall timeout: replaced, see Silence).
+    dial = [topo.world_local] + ([topo.supervisor_local] if supervisor is not world else [])
+    with Node(make_config(cfg.transport, [], dial, "observer",
                           cfg.faults.stall_timeout_s)) as node:
         node.subscribe(keys.progress(), "progress")
-        world = mission.get("world") or mission.get("mission")
-        supervisor = mission.get("supervisor") or world
-        assert world is not None and supervisor is not None
+        node.subscribe(keys.stop(), "stop")
+        node.watch_alive(keys.alive("supervisor"))
+        silence = Silence(cfg.faults.kill_grace_s)
         started = False
         restarts = 0
         while world.alive():
             item = node.next(cfg.clock.launcher_poll_s)
-            if item is not None:
+            if item is not None and item.topic in ("alive", "stop"):
+                silence.on(item.topic, item.alive)
+            elif item is not None:
                 msg = codec.decode(ProgressMsg, item.payload)
                 if isinstance(msg, ProgressMsg):
                     started = mission.started = True
@@ -273,6 +286,24 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 mission.supervisor_restarts.append({
                     "exit_code": code, "wall_s": round(time.monotonic() - progress.t0, 3),
                     "cause": exit_cause(code, supervisor.log)})
+                silence.clear()
+                supervisor = mission.spawn("supervisor", "supervisor",
+                                           [*mission.supervisor_flags, "--resume"], again=True)
+            elif (supervisor is not world and started and silence.past()
+                  and supervisor.alive() and world.alive() and stopped(supervisor.proc.pid)):
+                # Stopped and silent past faults.stall_timeout_s (its token went, its process
+                # did not): replace it now. The old one stays a child (stop_all ends it) and
+                # steps aside by itself if it resumes (supervisor.generation).
+                if restarts >= cfg.faults.supervisor_restarts:
+                    raise LaunchError("supervisor silent past faults.stall_timeout_s and no "
+                                      f"restarts left; see {supervisor.log}")
+                restarts += 1
+                silence.clear()
+                supervisor.name = f"supervisor-stale-{restarts}"
+                mission.supervisor_restarts.append({
+                    "exit_code": None, "wall_s": round(time.monotonic() - progress.t0, 3),
+                    "cause": "silent past faults.stall_timeout_s (its process stopped): "
+                             "replaced while it lives; it steps aside if it resumes"})
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
         code = world.proc.returncode
@@ -286,6 +317,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
 EXIT_MEANING = {1: "crashed (uncaught error)", 2: "stopped on a config or argument error",
                 3: "timed out joining",
                 4: "lost the world (its token went: gone, or silent past faults.stall_timeout_s)",
+                5: "stepped aside for a newer supervisor (superseded while silent)",
                 130: "interrupted (SIGTERM or SIGINT)"}
 
 
@@ -474,9 +506,11 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     waits for it, and its death never ends the run. Raises :class:`LaunchError` if a child
     fails to start; ``KeyboardInterrupt`` is handled: children stopped, results written.
     """
+    from rant.launch.preflight import preflight, save_results
+
     stream = stream or sys.stderr
     out = Path(cfg.run.out)
-    out.mkdir(parents=True, exist_ok=True)
+    preflight(cfg, world_listen, connect)  # BadEnvironmentError before any child starts
     (out / "config.toml").write_text(cfg.to_toml())
     topo = (Topology.from_listen(world_listen) if world_listen
             else Topology(free_tcp_endpoint(), free_tcp_endpoint()))
@@ -509,15 +543,22 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
     wall = time.monotonic() - t0
     from world.journal import recover
 
-    if recover(out):
-        error = error or "world died: true trajectories recovered from its journal"
+    try:
+        if recover(out):
+            error = error or "world died: true trajectories recovered from its journal"
+    except OSError as exc:  # the run folder stopped taking writes: results still go out
+        error = error or f"world died: its journal could not be rebuilt in {out} ({exc})"
     # A run that never started has nothing to evaluate: no "evaluation failed" after the
     # start-up error that says what went wrong.
     results = assemble_results(cfg, out, wall, interrupted=interrupted, error=error,
                                evaluate=evaluate if mission.started or _ticked(out) else None,
                                supervisor_restarts=mission.supervisor_restarts)
-    write_json_atomic(out / "results.json", results)
-    write_json_atomic(out / "runtime.json", runtime_facts(out))
+    spare = save_results(cfg, out, {"results.json": results,
+                                    "runtime.json": runtime_facts(out)})
+    if spare is not None:  # the run folder refused them: the error says where they are
+        error = (f"{error}; " if error else "") + (
+            f"the run folder {out} stopped taking writes: results written to "
+            f"{spare / 'results.json'} instead")
     if error is not None:
         raise LaunchError(error)
     if not quiet:
