@@ -17,7 +17,7 @@ from rant.core import config as config_mod
 from rant.core.config import ConfigError, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMITTED = sorted(p.parent for p in (ROOT / "docs" / "results").glob("*/runs.csv"))
+COMMITTED = sorted(p.parent for p in (ROOT / "docs" / "results").glob("*/*/runs.csv"))
 
 
 def _exit(fn, argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -151,7 +151,7 @@ def test_committed_runs_csv_paths_are_relative() -> None:
         assert dirs and all(d.startswith("runs/") for d in dirs), folder
 
 
-@pytest.mark.parametrize("folder", COMMITTED, ids=[p.name for p in COMMITTED])
+@pytest.mark.parametrize("folder", COMMITTED, ids=[f"{p.parent.name}/{p.name}" for p in COMMITTED])
 def test_rant_report_rerenders_every_committed_folder(folder: Path, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     copy = tmp_path / folder.name
