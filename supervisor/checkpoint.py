@@ -63,25 +63,40 @@ class Recovered:
 
 
 class Journal:
-    """Append-only record of accepted payloads and finished ticks."""
+    """Append-only record of accepted payloads and finished ticks.
+
+    Records are kept in memory until :meth:`flush`, which the supervisor calls before it
+    uses any of them (at the start of each ``advance``, and after each DONE record): what
+    a crash can lose is then only what was received and not yet used, as before, at one
+    write per batch instead of one per record (about 7 a tick at 5 robots).
+    """
 
     def __init__(self, run_dir: Path, append: bool = False) -> None:
         self.path = run_dir / JOURNAL
         flags = os.O_WRONLY | os.O_CREAT | (os.O_APPEND if append else os.O_TRUNC)
         self.fd = os.open(self.path, flags, 0o644)
+        self.pending: list[bytes] = []
 
     def add(self, kind: int, payload: bytes = b"", tick: int = -1) -> None:
-        """Append one record in a single write (whole or absent after a crash)."""
-        os.write(self.fd, _HEAD.pack(kind, len(payload), tick) + payload)
+        """Queue one record; :meth:`flush` writes it (whole or absent after a crash)."""
+        self.pending += (_HEAD.pack(kind, len(payload), tick), payload)
+
+    def flush(self) -> None:
+        """Write the queued records in a single write."""
+        if self.pending and self.fd >= 0:
+            os.write(self.fd, b"".join(self.pending))
+        self.pending.clear()
 
     def restart(self) -> None:
         """Empty the journal (right after a snapshot made its contents redundant)."""
+        self.flush()
         os.ftruncate(self.fd, 0)
         os.lseek(self.fd, 0, os.SEEK_SET)
 
     def close(self) -> None:
-        """Close the file (idempotent)."""
+        """Write what is queued and close the file (idempotent)."""
         if self.fd >= 0:
+            self.flush()
             os.close(self.fd)
             self.fd = -1
 

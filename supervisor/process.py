@@ -123,6 +123,8 @@ class SupervisorProcess:
     def advance(self) -> bool:
         """Handle the next tick if its messages are all here; True if something moved."""
         self.awake()
+        if self.inbox.journal is not None:
+            self.inbox.journal.flush()  # journaled before anything here uses it
         started = self.inbox.barriers.started()
         if self.stop is not None or self.phase == OVER:
             self.phase = OVER
@@ -195,6 +197,7 @@ class SupervisorProcess:
         if self.inbox.journal is not None:  # None while replaying: those records exist already
             self.awake()
             self.inbox.journal.add(KIND_DONE, np.asarray(live, "<i4").tobytes(), t)
+            self.inbox.journal.flush()
             if self.tick % self.checkpoint_every == 0:
                 save_snapshot(self.run_dir, recovery.snapshot(self))
                 self.inbox.journal.restart()

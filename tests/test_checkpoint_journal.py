@@ -25,11 +25,12 @@ records = st.lists(st.tuples(st.sampled_from([KIND_TICK, KIND_CMD, KIND_UP, KIND
 
 
 def _write(run_dir: Path, recs: list[Rec]) -> list[int]:
-    """Journal ``recs``; the file size after each record."""
+    """Journal ``recs``, each written on its own (``flush``); the file size after each."""
     j = Journal(run_dir)
     ends = []
     for kind, tick, payload in recs:
         j.add(kind, payload, tick)
+        j.flush()
         ends.append((run_dir / JOURNAL).stat().st_size)
     j.close()
     return ends

@@ -324,6 +324,22 @@ ClockMsg = Hello | Ready | TickStart | SupervisorDone | Stop | Progress
 _encoder = msgspec.msgpack.Encoder()
 
 
+def _robot_only() -> frozenset[type]:
+    """Message types whose run-level check is the robot id alone (:meth:`Codec._run_checks`
+    has nothing else for them): decoded without its chain of isinstance tests."""
+    special = (MapsSnapshot, Ready, SupervisorDone, TickStart, Resync)
+    todo, out = list(_Msg.__subclasses__()), set()
+    while todo:
+        tp = todo.pop()
+        todo.extend(tp.__subclasses__())
+        if "robot" in tp.__struct_fields__ and not issubclass(tp, special):
+            out.add(tp)
+    return frozenset(out)
+
+
+_ROBOT_ONLY = _robot_only()
+
+
 def encode(msg: _Msg) -> bytes:
     """Encode any message as a msgpack map with its ``type`` tag."""
     return _encoder.encode(msg)
@@ -370,6 +386,12 @@ class Codec:
                 OverflowError, RecursionError):
             self.invalid += 1
             return None
+        if type(msg) in _ROBOT_ONLY:  # the per-tick traffic: only the robot id to check
+            robot = msg.robot
+            if robot >= self.robots or (sender is not None and robot != sender):
+                self.invalid += 1
+                return None
+            return msg
         if not self._run_checks(msg, sender):
             self.invalid += 1
             return None

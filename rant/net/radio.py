@@ -19,6 +19,8 @@ from rant.core.files import write_json_atomic
 from rant.core.messages import encode
 from rant.net.lifecycle import loop_cpu_s, process_cpu_s
 
+_SHORT_KEYS: dict[str, bytes] = {}  # key -> its digest form (no ``rant/<run_id>/``)
+
 
 @dataclass
 class Counters:
@@ -36,11 +38,13 @@ class Counters:
 
         The ``rant/<run_id>/`` prefix is left out so runs with different ids compare.
         """
-        h = hashlib.blake2b(self.digest, digest_size=16)
-        h.update(key.split("/", 2)[-1].encode())
-        h.update(len(payload).to_bytes(4, "little"))
-        h.update(payload)
-        self.digest = h.digest()
+        # One call over the concatenation: the same bits as updating piece by piece.
+        short = _SHORT_KEYS.get(key)
+        if short is None:
+            short = _SHORT_KEYS[key] = key.split("/", 2)[-1].encode()
+        self.digest = hashlib.blake2b(
+            b"".join((self.digest, short, len(payload).to_bytes(4, "little"), payload)),
+            digest_size=16).digest()
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready view."""

@@ -15,17 +15,19 @@ import queue
 import socket
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import zenoh
 
 from rant.core.config import TransportSection
 
 
-@dataclass(frozen=True)
-class Inbound:
-    """One received sample: which subscription (``topic``), its key, payload, and kind."""
+class Inbound(NamedTuple):
+    """One received sample: which subscription (``topic``), its key, payload, and kind.
+
+    A named tuple, not a frozen dataclass: one is built per sample, and a frozen
+    dataclass's ``__init__`` costs about four times as much.
+    """
 
     topic: str
     key: str
