@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from matplotlib.artist import Artist
@@ -178,9 +179,35 @@ def _zoom_panel(ax: Axes, cloud: tuple[np.ndarray, np.ndarray, float, float], tr
     ax.set_title(f"robot {robot}{err}", color=style.robot_color(robot))
 
 
+CLOUD_WINDOW_S = 5.0  # s ; how far back from t a cloud snapshot of every robot is sought
+
+
+def cloud_tick(run: RunData, t_s: float) -> int | None:
+    """The particle snapshot to draw for mission time ``t_s``: the latest tick at or before
+    it where as many robots reported as at any tick of the ``CLOUD_WINDOW_S`` before it
+    (a TELEMETRY lost on the radio does not drop a robot from the figure). None when the
+    run has no particles or none by ``t_s``; a run that ended before ``t_s`` gives its last.
+    """
+    if run.particles is None:
+        return None
+    k_t = int(np.floor(t_s / run.period_s + 1e-9))
+    ticks, counts = np.unique(run.particles.tick, return_counts=True)
+    before = ticks <= k_t
+    if not before.any():
+        return None
+    ticks, counts = ticks[before], counts[before]
+    window = ticks > k_t - CLOUD_WINDOW_S / run.period_s
+    if not window.any():
+        return int(ticks[-1])
+    tw, cw = ticks[window], counts[window]
+    return int(tw[cw == cw.max()][-1])
+
+
 @style.styled
-def build_particles(run: RunData, tick: int | None = None) -> Figure:
-    """True poses on R_g beside a zoom on each robot's particle cloud at one tick (Fig. 5)."""
+def build_particles(run: RunData, tick: int | None = None, label: str = "") -> Figure:
+    """True poses on R_g beside a zoom on each robot's particle cloud at one tick (Fig. 5).
+
+    ``label`` (e.g. the condition and seed) becomes the figure's title."""
     assert run.particles is not None
     pt = run.particles
     k = _snapshot_tick(run, tick)
@@ -229,6 +256,63 @@ def build_particles(run: RunData, tick: int | None = None) -> Figure:
                           label="cloud mean")]
         right.legend(handles=handles, loc="outside lower center", ncol=3)
     right.suptitle(f"Particle clouds about the true pose (±{half:g} cm)", fontsize=style.TITLE_PT)
+    if label:
+        fig.suptitle(label)
+    return fig
+
+
+@style.styled
+def build_cloud_comparison(panels: Sequence[tuple[str, RunData, int]]) -> Figure:
+    """Every robot's particle cloud about its own true pose, one panel per run (label, run,
+    tick): a healthy filter is a tight cloud on the cross, an unstable one spreads and sits
+    off it (paper Fig. 5 side by side). Each panel has its own round scale (in its title)."""
+    n = max(1, len(panels))
+    ncol = min(4, n)
+    nrow = -(-n // ncol)
+    fig = Figure(figsize=(min(style.PAGE_IN, 2.3 * ncol + 0.6), 2.6 * nrow + 0.7),
+                 layout="constrained")
+    axes = np.asarray(fig.subplots(nrow, ncol, squeeze=False))
+    robots: set[int] = set()
+    for ax, (label, run, tick) in zip(axes.flat, panels, strict=False):
+        pt = run.particles
+        assert pt is not None
+        clouds, errs = [], []
+        for row in np.flatnonzero(pt.tick == tick):
+            r = int(pt.robot[row])
+            true = _true_pose(run, r, tick)
+            if true is None:
+                continue
+            c = _cloud_cm(pt.px[row], pt.py[row], true)
+            clouds.append((r, c))
+            errs.append(np.hypot(c[2], c[3]))
+        empty = [np.zeros(0)]
+        half = zoom_half_width_cm(
+            np.concatenate([np.append(c[0], c[2]) for _, c in clouds] or empty),
+            np.concatenate([np.append(c[1], c[3]) for _, c in clouds] or empty))
+        ax.plot(0.0, 0.0, "+", color=style.TRUTH_COLOR, ms=12, mew=0.9, zorder=2)
+        for r, (dx, dy, mx, my) in clouds:
+            robots.add(r)
+            ax.scatter(dx, dy, s=6, color=style.robot_color(r), alpha=0.7, linewidths=0,
+                       zorder=3)
+            ax.plot(mx, my, "o", mfc="none", mec=style.robot_color(r), ms=6, mew=1.0,
+                    zorder=4)
+        ax.set_xlim(-half, half)
+        ax.set_ylim(-half, half)
+        ax.set_aspect("equal")
+        ax.set_xticks([-half, 0.0, half])
+        ax.set_yticks([-half, 0.0, half])
+        ax.set_xlabel("Δx from true pose (cm)")
+        ax.set_ylabel("Δy from true pose (cm)")
+        err = f"mean error {np.mean(errs):.1f} cm" if errs else "no true pose"
+        ax.set_title(f"{label}\nt = {tick * run.period_s:.1f} s, ±{half:g} cm, {err}")
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    handles = [Line2D([], [], ls="", marker="+", color=style.TRUTH_COLOR, ms=10,
+                      label="true pose (every robot's own)"),
+               *[Line2D([], [], ls="", marker="o", color=style.robot_color(r), ms=4,
+                        label=f"robot {r}: particles, ○ mean") for r in sorted(robots)]]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(3, len(handles)))
+    fig.suptitle("Particle clouds about the true pose (TELEMETRY subsample)")
     return fig
 
 
@@ -273,9 +357,14 @@ def visits(run: RunData, path: Path) -> Path:
     return style.save(build_visits(run), path)
 
 
-def particles(run: RunData, path: Path, tick: int | None = None) -> Path:
+def particles(run: RunData, path: Path, tick: int | None = None, label: str = "") -> Path:
     """Write :func:`build_particles` (PNG + PDF); returns the PNG path."""
-    return style.save(build_particles(run, tick), path)
+    return style.save(build_particles(run, tick, label), path)
+
+
+def cloud_comparison(panels: Sequence[tuple[str, RunData, int]], path: Path) -> Path:
+    """Write :func:`build_cloud_comparison` (PNG + PDF); returns the PNG path."""
+    return style.save(build_cloud_comparison(panels), path)
 
 
 def localisation(run: RunData, path: Path) -> Path:
@@ -403,6 +492,75 @@ def build_metric_by_condition(metric: str, labels: Sequence[str],
               borderaxespad=0.0)
     ax.grid(axis="y", alpha=0.3)
     return fig
+
+
+class SuccessSeries(NamedTuple):
+    """One condition's runs for :func:`build_mae_vs_success`, one value per run: team MAE
+    (m), hotspots validated, blob recall (fraction), time to STOP_ALL (s, NaN when it was
+    never reached) and the run's end (s)."""
+
+    label: str
+    mae_m: np.ndarray
+    hotspots: np.ndarray
+    recall: np.ndarray
+    stop_s: np.ndarray
+    end_s: np.ndarray
+
+
+MAE_LINTHRESH_M = 0.01  # m ; the MAE axis is linear below 1 cm (truth's 0 m), log above
+
+
+@style.styled
+def build_mae_vs_success(series: Sequence[SuccessSeries]) -> Figure:
+    """Mission success against localisation error, every run a point coloured by condition:
+    hotspots validated, blob recall and time to STOP_ALL (hollow: never reached, drawn at
+    the run's end) over the team MAE on a symmetric-log axis (0 m is drawn)."""
+    fig = Figure(figsize=(style.PAGE_IN, 2.9), layout="constrained")
+    axes = fig.subplots(1, 3, sharex=True)
+    handles: list[Artist] = []
+    top = 0.0
+    for c, s in enumerate(series):
+        col = style.PALETTE[c % len(style.PALETTE)]
+        x = np.asarray(s.mae_m, dtype=float)
+        keep = np.isfinite(x)
+        if not keep.any():
+            continue
+        top = max(top, float(np.nanmax(x[keep])))
+        hot = np.asarray(s.hotspots, dtype=float)[keep]
+        # counts overlap: fixed small vertical offsets (no random draw), as in the strips
+        axes[0].scatter(x[keep], hot + strip_offsets(hot.size, 0.25), s=14, color=col,
+                        alpha=0.7, linewidths=0)
+        axes[1].scatter(x[keep], 100.0 * np.asarray(s.recall, dtype=float)[keep], s=14,
+                        color=col, alpha=0.7, linewidths=0)
+        stop = np.asarray(s.stop_s, dtype=float)[keep]
+        end = np.asarray(s.end_s, dtype=float)[keep]
+        hit = np.isfinite(stop)
+        axes[2].scatter(x[keep][hit], stop[hit], s=14, color=col, alpha=0.7, linewidths=0)
+        axes[2].scatter(x[keep][~hit], end[~hit], s=16, facecolors="none", edgecolors=col,
+                        linewidths=0.9)
+        handles.append(Line2D([], [], ls="", marker="o", color=col,
+                              label=f"{s.label} (n = {int(keep.sum())})"))
+    handles.append(Line2D([], [], ls="", marker="o", mfc="none", mec="0.3",
+                          label="STOP_ALL never reached (at run end)"))
+    for ax, what in zip(axes, ("hotspots validated (count)", "blob recall (%)",
+                               "time to STOP_ALL (s)"), strict=True):
+        ax.set_xscale("symlog", linthresh=MAE_LINTHRESH_M, linscale=0.5)
+        ax.set_xlim(left=0.0, right=max(2.0 * top, 2.0 * MAE_LINTHRESH_M))
+        ax.set_xlabel("team localisation MAE (m)")
+        ax.set_ylabel(what)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(bottom=-0.4)
+    axes[1].set_ylim(bottom=0.0)
+    axes[2].set_ylim(bottom=0.0)
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)))
+    fig.suptitle("Mission success vs localisation error, one point per run "
+                 f"(MAE axis linear below {100 * MAE_LINTHRESH_M:g} cm, log above)")
+    return fig
+
+
+def mae_vs_success(series: Sequence[SuccessSeries], path: Path) -> Path:
+    """Write :func:`build_mae_vs_success` (PNG + PDF); returns the PNG path."""
+    return style.save(build_mae_vs_success(series), path)
 
 
 def visit_heatmaps(panels: Sequence[tuple[str, np.ndarray]], path: Path,

@@ -74,6 +74,9 @@ def parser() -> argparse.ArgumentParser:
                    help="sweep only: a [grid] table of dotted config keys to value lists")
     e.add_argument("--at", type=_times, default=[], metavar="T1,T2",
                    help="also report every metric at these mission times (s)")
+    e.add_argument("--cloud-at", type=_positive(float), default=None, metavar="T",
+                   help="mission time (s) of the particle-cloud figures (paper Fig. 5); "
+                        "default 120 for localisation studies, none for the others")
     e.add_argument("--seeds", type=_positive(int), default=5, help="seeds per condition")
     e.add_argument("--first-seed", type=int, default=1, help="seeds are first..first+K-1")
     e.add_argument("--jobs", type=_positive(int), default=max(1, (os.cpu_count() or 2) // 2),
@@ -101,6 +104,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="skip the figures")
     r.add_argument("--at", type=_times, default=None, metavar="T1,T2",
                    help="mission times (s) for the at-time tables (default: the experiment's)")
+    r.add_argument("--cloud-at", type=_positive(float), default=None, metavar="T",
+                   help="mission time (s) of the particle-cloud figures (default: the "
+                        "experiment's)")
     _add_run_and_config(sub)
     return p
 
@@ -199,7 +205,8 @@ def _experiment(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
         records, report = run_experiment(study, seeds, out, jobs, overrides,
                                          args.robots_list, execute, plots=not args.no_plots,
                                          retry_failed=args.retry_failed, analysis=analysis,
-                                         at=args.at, preset=args.preset)
+                                         at=args.at, preset=args.preset,
+                                         cloud_at=args.cloud_at)
     finally:
         close = getattr(execute, "close", None)
         if close is not None:
@@ -220,14 +227,16 @@ def _report(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
         p.error(f"{args.out} holds no runs.csv: give the folder 'rant experiment' wrote")
     try:  # committed result folders have no experiment.json: read the facts off runs.csv
         meta = experiment_meta(args.out)
-        exp = (sweep(meta["grid"], meta["experiment"], meta.get("description") or "")
+        exp = (sweep(meta["grid"], meta["experiment"], meta.get("description") or "",
+                     meta.get("fixed") or [])
                if meta.get("grid") else experiment(meta["experiment"], meta.get("robots")))
     except (ValueError, KeyError) as exc:
         p.error(f"{args.out}: {exc}")
     analysis = Analysis(**meta["analysis"]) if meta.get("analysis") else None
     at = (meta.get("at") or []) if args.at is None else args.at
+    cloud_at = meta.get("cloud_at") if args.cloud_at is None else args.cloud_at
     print(write_report(exp, read_csv(csv_path), args.out, meta["seeds"], not args.no_plots,
-                       analysis, at))
+                       analysis, at, cloud_at))
     return 0
 
 

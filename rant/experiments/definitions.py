@@ -88,7 +88,17 @@ _LOC = {  # Section V-B: the successful 5-robot run with alpha = 0.7; PF-off log
     "pf": {"localisation.mae_m": 0.133, "localisation.rmse_m": 0.208,
            "localisation.max_m": 1.105},
     "none": {"metrics.samples": 0, "metrics.world_coverage": 0.0},
+    "pf-unstable": {"localisation.mae_m": 0.363, "localisation.rmse_m": 0.914,  # "a drifting
+                    "localisation.max_m": 3.783},                            # PF", V-B
 }
+# The paper's unstable filter (V-B: "mis-tuned resampling": the cloud spreads and never
+# collapses, drift grows to metre scale; III-B: "if ... resampling is too infrequent the
+# cloud diffuses") as settings of our filter: resampling never runs (alpha = 0: N_eff < 0
+# never holds) and the re-seeding guard, which the paper's filter does not have, is off
+# (a gate of 1e6 GPS sigmas, 30 km). Why this one and what it gives: docs/experiments.md.
+PF_UNSTABLE = ('run.localisation="pf"', "agent.pf.alpha=0.0",
+               "agent.pf.reinit_gate_sigma=1000000.0")
+LOCALISATION_ARMS = ("pf", "none", "odometry", "gps", "truth", "pf-unstable")
 
 DEFAULT_ROBOTS = (1, 3, 5)
 # Sweeps run each mission in the one-process deployment (every role on one Zenoh session,
@@ -111,10 +121,12 @@ def _team_size(robots: Sequence[int]) -> Experiment:
 
 def _choice(name: str, description: str, key: str, values: Sequence[str],
             base: tuple[str, ...], hyps: tuple[str, ...],
-            paper: dict[str, dict[str, float]], toml: dict[str, str] | None = None
-            ) -> Experiment:
+            paper: dict[str, dict[str, float]], toml: dict[str, str] | None = None,
+            special: Mapping[str, tuple[str, ...]] | None = None) -> Experiment:
     toml = toml or {}  # value -> its TOML spelling; default a quoted string
-    conds = tuple(Condition(v, v, v, (f"{key}=" + toml.get(v, f'"{v}"'),)) for v in values)
+    special = special or {}  # value -> its own overrides (a named setting, not a key's level)
+    conds = tuple(Condition(v, v, v, special.get(v) or (f"{key}=" + toml.get(v, f'"{v}"'),))
+                  for v in values)
     return Experiment(name, description, key, base, conds, hyps, paper)
 
 
@@ -124,9 +136,11 @@ def experiment(name: str, robots: Sequence[int] | None = None) -> Experiment:
         return _team_size(tuple(robots) if robots else DEFAULT_ROBOTS)
     if name == "localisation":
         return _choice("localisation", "Localisation fidelity, N = 5 (paper Exp. 2; odometry, "
-                       "gps and truth extend it)", "run.localisation",
-                       ("pf", "none", "odometry", "gps", "truth"),
-                       (*_FIVE, "run.coordination=true"), ("H2a", "H2b"), _LOC)
+                       "gps, truth and the unstable filter of V-B, pf-unstable = pf with "
+                       "alpha 0 and no re-seeding, extend it)", "run.localisation",
+                       LOCALISATION_ARMS, (*_FIVE, "run.coordination=true"),
+                       ("H2a", "H2b", "H2c", "H2d"), _LOC,
+                       special={"pf-unstable": PF_UNSTABLE})
     if name == "coordination":
         return _choice("coordination", "Coordination on vs off, N = 5 (paper Exp. 3)",
                        "run.coordination", ("on", "off"), (*_FIVE, 'run.localisation="pf"'),
@@ -177,7 +191,7 @@ def grid(name: str | Experiment, seeds: Sequence[int], overrides: Sequence[str] 
 
 PER_RUN = ("run.seed", "run.run_id", "run.out")  # keys every run sets for itself
 NAME_MAX = 24  # characters of a sweep's name and of a condition's slug: run ids stay < 64
-_GRID_FILE_KEYS = {"grid", "name", "description"}
+_GRID_FILE_KEYS = {"grid", "name", "description", "set"}
 
 
 class GridError(ValueError):
@@ -232,9 +246,36 @@ def check_grid(table: Mapping[str, Any]) -> tuple[tuple[str, tuple[Any, ...]], .
     return tuple(out)
 
 
-def sweep(table: Mapping[str, Any], name: str = "sweep", description: str = "") -> Experiment:
+def check_fixed(fixed: Any, keys: Sequence[str]) -> tuple[str, ...]:
+    """Validate a grid file's ``set`` list: ``"section.key=value"`` overrides that every
+    cell shares (the study's fixed settings, e.g. N = 5); none may be a grid key or a key
+    set per run. Raises :class:`GridError` naming the entry."""
+    if not isinstance(fixed, list) or not all(isinstance(t, str) for t in fixed):
+        raise GridError(f"'set' must be a list of \"section.key=value\" strings, got "
+                        f"{fixed!r}")
+    seen: set[str] = set()
+    for text in fixed:
+        try:
+            dotted = ".".join(parse_override(text)[0])
+            load_config(None, [text])
+        except ConfigError as exc:
+            raise GridError(f"set entry '{text}': {exc}") from None
+        if dotted in keys:
+            raise GridError(f"set entry '{text}': '{dotted}' is a grid key (vary it or fix "
+                            "it, not both)")
+        if dotted in PER_RUN:
+            raise GridError(f"set entry '{text}': '{dotted}' is set per run by the experiment")
+        if dotted in seen:
+            raise GridError(f"set entry '{text}': '{dotted}' is set twice")
+        seen.add(dotted)
+    return tuple(fixed)
+
+
+def sweep(table: Mapping[str, Any], name: str = "sweep", description: str = "",
+          fixed: Sequence[str] = ()) -> Experiment:
     """The full factorial of a ``[grid]`` table as an Experiment (conditions in grid order:
-    the last key varies fastest). Raises :class:`GridError` for a bad grid."""
+    the last key varies fastest), every cell also given the overrides ``fixed`` (a grid
+    file's ``set``). Raises :class:`GridError` for a bad grid."""
     grid_keys = check_grid(table)
     keys = [k for k, _ in grid_keys]
     short = {k: _short(k, keys) for k in keys}
@@ -248,12 +289,14 @@ def sweep(table: Mapping[str, Any], name: str = "sweep", description: str = "") 
     safe = _SLUG.sub("_", name)[:NAME_MAX] or "sweep"
     text = description or ("Factorial sweep of " + " x ".join(
         f"{k} in {{{', '.join(_spell(v) for v in vals)}}}" for k, vals in grid_keys))
-    return Experiment(safe, text, ", ".join(keys), (), tuple(conds), (), {}, grid_keys)
+    base = check_fixed(list(fixed) if isinstance(fixed, tuple) else fixed, keys)
+    return Experiment(safe, text, ", ".join(keys), base, tuple(conds), (), {}, grid_keys)
 
 
 def load_grid(path: str | Path) -> Experiment:
-    """The sweep of the TOML file ``path``: a ``[grid]`` table, optional ``name`` and
-    ``description`` (the name defaults to ``sweep-<file stem>``)."""
+    """The sweep of the TOML file ``path``: a ``[grid]`` table, optional ``name``,
+    ``description`` (the name defaults to ``sweep-<file stem>``) and ``set``, a list of
+    ``"section.key=value"`` overrides every cell shares."""
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -267,6 +310,6 @@ def load_grid(path: str | Path) -> Experiment:
                         f"{', '.join(sorted(_GRID_FILE_KEYS))})")
     try:
         return sweep(data.get("grid", {}), str(data.get("name", f"sweep-{p.stem}")),
-                     str(data.get("description", "")))
+                     str(data.get("description", "")), data.get("set", []))
     except GridError as exc:
         raise GridError(f"{p}: {exc}") from None

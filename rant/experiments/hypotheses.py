@@ -1,5 +1,8 @@
 """The paper's hypotheses H1a..H3b as tests over seeds, each returning held / not held.
 
+H2c and H2d are ours: the paper's failure-mode claims about localisation (III-B, V-B)
+tested on the arms this reproduction adds (odometry, pf-unstable), labelled as ours.
+
 Each test is stated in the paper's words and made operational here (docs/experiments.md
 says why each choice). Conditions share seeds (seed s gives the same field, layout and
 spawn in every condition), so every comparison is paired by seed: Page's L test for a
@@ -160,6 +163,38 @@ def h2b(records: Sequence[Record], an: Analysis) -> Verdict:
                    (("samples, pf > none", t),), also=zero)
 
 
+def _present(records: Sequence[Record], *conds: str) -> bool:
+    """True when every condition of ``conds`` has runs among ``records`` (any status)."""
+    have = {str(r["condition"]) for r in records}
+    return all(c in have for c in conds)
+
+
+def h2c(records: Sequence[Record], an: Analysis) -> Verdict:
+    """A coherent PF keeps localisation error below dead reckoning and the unstable filter."""
+    tests = tuple((f"MAE, pf < {other}",
+                   _paired(records, "pf", other, "localisation.mae_m", "less", an))
+                  for other in ("odometry", "pf-unstable"))
+    return Verdict("H2c", "(ours, from the paper's III-B failure modes and V-B) A healthy PF "
+                   "keeps localisation error low: below dead reckoning from the first fix "
+                   "and below the mis-tuned filter whose drift 'grows to metre scale'.",
+                   "Team localisation MAE per run, paired by seed, one-sided pf < odometry "
+                   "and pf < pf-unstable; held if both Holm-adjusted p < "
+                   f"{an.alpha:g}.", tests)
+
+
+def h2d(records: Sequence[Record], an: Analysis) -> Verdict:
+    """Hotspot engagement needs a coherent estimate: pf validates more than the others."""
+    tests = tuple((f"hotspots found, pf > {other}",
+                   _paired(records, "pf", other, "hotspots_found", "greater", an))
+                  for other in ("odometry", "pf-unstable"))
+    return Verdict("H2d", "(ours, from the paper's V-B failure modes) With a drifting "
+                   "estimate 'hotspots remain effectively invisible': the healthy PF "
+                   "validates more hotspots than dead reckoning and than the unstable "
+                   "filter.",
+                   "Hotspots validated per run, paired by seed, one-sided pf > odometry and "
+                   f"pf > pf-unstable; held if both Holm-adjusted p < {an.alpha:g}.", tests)
+
+
 def h3a(records: Sequence[Record], an: Analysis) -> Verdict:
     """Coordination lowers redundancy."""
     t = _paired(records, "on", "off", "metrics.redundancy", "less", an)
@@ -225,4 +260,7 @@ def evaluate(experiment: str, records: Sequence[Record], sizes: Sequence[int] = 
     }
     if experiment == "team-size" and len(set(sizes)) < 2:
         return []
+    if experiment == "localisation" and _present(records, "odometry", "pf-unstable"):
+        # our two extensions, tested only where their arms ran (older folders lack them)
+        table["localisation"] += [lambda: h2c(records, an), lambda: h2d(records, an)]
     return adjust([f() for f in table.get(experiment, [])], an.alpha)

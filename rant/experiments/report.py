@@ -179,6 +179,129 @@ def _maps(record: Record) -> dict[str, np.ndarray] | None:
         return {k: m[k] for k in ("C", "mask") if k in m.files}
 
 
+CLOUD_AT_S = 120.0  # s ; default time of the particle-cloud figures of a localisation study:
+# well inside every default-preset mission (the first STOP_ALL comes after about 130 s)
+LOCALISATION_KEYS = ("run.localisation", "agent.pf.", "world.sensors.gps")  # key prefixes
+
+
+def localisation_study(exp: Experiment) -> bool:
+    """True for the localisation study and for sweeps of its settings (PF, GPS, mode): their
+    reports get the MAE-versus-success section and the particle clouds at a fixed time."""
+    return exp.name == "localisation" or any(
+        k.startswith(LOCALISATION_KEYS) for k, _ in exp.grid)
+
+
+def _stop_s(r: Record) -> float:
+    return number(r, "time_to_stop_all_s") if r.get("stop_reason") == "all_hotspots" \
+        else math.nan
+
+
+def success_series(exp: Experiment, records: Sequence[Record]) -> list[figures.SuccessSeries]:
+    """Per condition, its completed runs' MAE, hotspots, recall, STOP_ALL time and end."""
+    out = []
+    for c in exp.conditions:
+        ok = _ok(records, c.label)
+        out.append(figures.SuccessSeries(
+            c.label, *(np.array([f(r) for r in ok], dtype=float).reshape(-1) for f in (
+                lambda r: number(r, "localisation.mae_m"), lambda r: number(r, "hotspots_found"),
+                lambda r: number(r, "metrics.blob_recall"), _stop_s,
+                lambda r: number(r, "sim_time_s")))))
+    return out
+
+
+SUCCESS_ROWS = (Row("localisation.mae_m", "MAE (m)", 1, 3),
+                Row("localisation.max_m", "Max error (m)", 1, 3),
+                Row("hotspots_found", "Hotspots validated", 1, 2),
+                Row("metrics.blob_recall", "Blob recall (%)", 100))
+
+
+def success_lines(exp: Experiment, records: Sequence[Record]) -> list[str]:
+    """Localisation error against mission success: per condition mean [95 % CI] of MAE,
+    max error, hotspots and recall and the STOP_ALL count; then, over every run with a
+    team MAE, Spearman's rho of the MAE with each success measure (descriptive: outside
+    the hypotheses' Holm family). Empty when no run has a MAE."""
+    series = success_series(exp, records)
+    if not any(np.isfinite(s.mae_m).any() for s in series):
+        return []
+    lines = ["## Localisation error and mission success", "",
+             "| Condition | Runs with a MAE | " + " | ".join(r.label for r in SUCCESS_ROWS)
+             + " | STOP_ALL reached |", "|" + "---|" * (len(SUCCESS_ROWS) + 3)]
+    for c in exp.conditions:
+        ok = _ok(records, c.label)
+        has = sum(math.isfinite(number(r, "localisation.mae_m")) for r in ok)
+        stops = sum(r.get("stop_reason") == "all_hotspots" for r in ok)
+        lines.append(f"| {c.label} | {has}/{len(ok)} | " + " | ".join(
+            cell([number(r, row.key) for r in ok], row) for row in SUCCESS_ROWS)
+            + f" | {stops}/{len(ok)} |")
+    x = np.concatenate([s.mae_m for s in series])
+    keep = np.isfinite(x)
+    measures = (("hotspots validated", np.concatenate([s.hotspots for s in series])),
+                ("blob recall", np.concatenate([s.recall for s in series])),
+                ("STOP_ALL reached (1/0)",
+                 np.concatenate([np.isfinite(s.stop_s).astype(float) for s in series])))
+    lines += ["", f"Across the {int(keep.sum())} runs with a team MAE (conditions pooled; "
+              "runs without an estimate, PF-off, have none), Spearman's rank correlation of "
+              "the MAE with each success measure (two-sided; descriptive, not one of the "
+              "hypotheses' tests):", ""]
+    for name, y in measures:
+        t = stats.spearman(x[keep].tolist(), y[keep].tolist())
+        lines.append(f"- {name}: " + ("undefined (a constant or fewer than 3 runs)"
+                                      if math.isnan(t.p) else
+                                      f"rho = {t.statistic:.2f}, p = {t.p:.3g}"))
+    return [*lines, ""]
+
+
+def _has_particles(run_dir: Path) -> bool:
+    """True when the run folder's particles.npz holds at least one snapshot (PF modes)."""
+    path = run_dir / "particles.npz"
+    if not (path.exists() and (run_dir / "results.json").exists()):
+        return False
+    try:
+        with np.load(path) as data:
+            return bool(data["robot"].size)
+    except (OSError, KeyError, ValueError):
+        return False
+
+
+def cloud_figures(exp: Experiment, records: Sequence[Record], out: Path,
+                  t_s: float) -> list[Path]:
+    """Paper Fig. 5 at mission time ``t_s``: for each condition whose runs carry particles,
+    one run's clouds (the smallest seed that every such condition completed), and all of
+    them side by side. Runs whose folders are gone (a committed report) are skipped."""
+    from rant.analysis.rundata import load_run
+
+    seeds: dict[str, dict[int, Path]] = {}  # condition -> seed -> run folder with particles
+    for c in exp.conditions:
+        for r in _ok(records, c.label):
+            d = Path(str(r.get("run_dir", "")))
+            if _has_particles(d):
+                seeds.setdefault(c.label, {})[int(r["seed"])] = d
+    if not seeds:
+        return []
+    common = set.intersection(*(set(v) for v in seeds.values()))
+    made, panels = [], []
+    tag = f"{t_s:g}".replace(".", "_")
+    for c in exp.conditions:
+        if c.label not in seeds:
+            continue
+        seed = min(common or seeds[c.label])
+        run = load_run(seeds[c.label][seed])
+        tick = figures.cloud_tick(run, t_s)
+        if tick is None:
+            continue
+        at = tick * run.period_s
+        ended = number(run.results, "sim_time_s")
+        late = " (the run ended before t)" if ended < t_s else ""
+        label = f"{c.label}, seed {seed}"
+        made.append(figures.particles(run, out / f"particles_at_{tag}s_{c.slug}.png", tick,
+                                      f"{exp.name}: {label}, snapshot at {at:.1f} s for "
+                                      f"t = {t_s:g} s{late}"))
+        panels.append((label + late, run, tick))
+    if panels:
+        made.append(figures.cloud_comparison(panels, out / f"particle_clouds_at_{tag}s.png"))
+    return made
+
+
 def make_figures(exp: Experiment, records: Sequence[Record], out: Path) -> list[Path]:
     """Per-condition panels (mean visit counts, first seed's mask), metric bars, run figures."""
     made: list[Path] = []
@@ -252,12 +375,14 @@ def timeline_figures(exp: Experiment, records: Sequence[Record],
 
 def write_report(exp: Experiment, records: Sequence[Record], out: Path,
                  seeds: Sequence[int], plots: bool = True, analysis: Analysis | None = None,
-                 at: Sequence[float] = ()) -> Path:
+                 at: Sequence[float] = (), cloud_at: float | None = None) -> Path:
     """Write ``out/report.md`` (and ``out/figures/*.png`` when ``plots``); returns its path.
 
     ``analysis`` holds the levels and margin of the tests (default: the config defaults);
     ``at`` the mission times (s) at which every metric is also tabulated, from the runs'
-    timelines (collected into ``out/timelines.csv``).
+    timelines (collected into ``out/timelines.csv``). ``cloud_at`` is the mission time (s)
+    of the particle-cloud figures (default :data:`CLOUD_AT_S` for a localisation study,
+    none for the others); a localisation study also gets its MAE-versus-success section.
     """
     an = analysis or Analysis.from_config()
     sizes = [int(c.value) for c in exp.conditions] if exp.name == "team-size" else []
@@ -268,7 +393,18 @@ def write_report(exp: Experiment, records: Sequence[Record], out: Path,
     made = make_figures(exp, records, out / "figures") if plots else []
     if plots and timelines:
         made += timeline_figures(exp, records, timelines, out / "figures", at)
-    lines = [f"# Experiment {exp.name}", "", exp.description + ".", "",
+    loc = localisation_study(exp)
+    success = success_lines(exp, records) if loc else []
+    if plots and success:
+        made.append(figures.mae_vs_success(success_series(exp, records),
+                                           out / "figures" / "mae_vs_success.png"))
+    if cloud_at is None and loc:
+        cloud_at = CLOUD_AT_S
+    if plots and cloud_at is not None:
+        made += cloud_figures(exp, records, out / "figures", cloud_at)
+    fixed = (["Every cell also sets: " + ", ".join(f"`{t}`" for t in exp.base) + ".", ""]
+             if exp.grid and exp.base else [])
+    lines = [f"# Experiment {exp.name}", "", exp.description + ".", "", *fixed,
              f"{len(records)} runs: {len(exp.conditions)} conditions x {len(seeds)} seeds "
              f"({', '.join(map(str, seeds))}); {len(failed)} failed. Cells: mean "
              "[95 % confidence interval, Student t] over the runs that completed; 'paper' is "
@@ -283,6 +419,7 @@ def write_report(exp: Experiment, records: Sequence[Record], out: Path,
                   "No run of this experiment left a metrics timeline (maps_timeline.npz).", ""]
         if timelines:
             lines += at_tables(exp, records, timelines, at)
+    lines += success
     if verdicts:
         n_tests = sum(len(v.tests) for v in verdicts)
         lines += [f"## Hypotheses (alpha = {an.alpha:g} family-wise: Holm over the {n_tests} "

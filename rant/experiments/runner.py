@@ -252,14 +252,16 @@ def run_experiment(name: str | Experiment, seeds: Sequence[int], out_dir: Path, 
                    execute: Execute | None = None, progress: TextIO | None = sys.stderr,
                    plots: bool = True, retry_failed: bool = False,
                    analysis: Analysis | None = None, at: Sequence[float] = (),
-                   preset: str | None = None) -> tuple[list[dict[str, Any]], Path]:
+                   preset: str | None = None, cloud_at: float | None = None
+                   ) -> tuple[list[dict[str, Any]], Path]:
     """Grid, run, then write runs.csv, report.md and figures under ``out_dir``.
 
     ``name`` is a named study or an :class:`Experiment` (a sweep). Returns the records and
     the report's path. ``execute`` defaults to a :class:`SubprocessExecutor` calling
     ``rant.analysis.mission.run_mission``. ``retry_failed`` keeps the runs
-    ``out_dir/runs.csv`` already has as ok and runs only the others. ``analysis`` and ``at``
-    go to :func:`rant.experiments.report.write_report` (and into experiment.json);
+    ``out_dir/runs.csv`` already has as ok and runs only the others. ``analysis``, ``at``
+    and ``cloud_at`` (the particle clouds' mission time, s) go to
+    :func:`rant.experiments.report.write_report` (and into experiment.json);
     ``preset`` is recorded in experiment.json and given to the default executor.
     """
     from rant.experiments.definitions import experiment, grid
@@ -274,6 +276,8 @@ def run_experiment(name: str | Experiment, seeds: Sequence[int], out_dir: Path, 
          "robots": list(robots) if robots else None, "jobs": jobs,
          "grid": {k: list(v) for k, v in exp.grid} or None,
          "description": exp.description if exp.grid else None,
+         "fixed": list(exp.base) if exp.grid else None,
+         "cloud_at": cloud_at,
          "at": list(at), "analysis": dataclasses.asdict(analysis) if analysis else None,
          "runs": [s.name for s in specs]}, indent=1), encoding="utf-8")
     kept = kept_records(out_dir, specs) if retry_failed else {}
@@ -283,4 +287,4 @@ def run_experiment(name: str | Experiment, seeds: Sequence[int], out_dir: Path, 
     by_name = {**kept, **{Path(str(k)).name: v for k, v in fresh.items()}}
     records = [by_name[s.name] for s in specs if s.name in by_name]
     write_csv(records, out_dir / "runs.csv")
-    return records, write_report(exp, records, out_dir, seeds, plots, analysis, at)
+    return records, write_report(exp, records, out_dir, seeds, plots, analysis, at, cloud_at)
