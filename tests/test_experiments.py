@@ -36,7 +36,8 @@ def test_grid_is_pure_and_complete(tmp_path: Path, monkeypatch: pytest.MonkeyPat
 
 @pytest.mark.parametrize("name, conditions, check", [
     ("team-size", ["N=1", "N=3", "N=5"], lambda c: c.run.robots),
-    ("localisation", ["pf", "none", "odometry", "gps", "truth"], lambda c: c.run.localisation),
+    ("localisation", ["pf", "none", "odometry", "gps", "truth", "pf-unstable"],
+     lambda c: (c.run.localisation, c.agent.pf.alpha, c.agent.pf.reinit_gate_sigma)),
     ("coordination", ["on", "off"], lambda c: c.run.coordination),
     ("weather", ["clear", "fog", "rain"], lambda c: c.run.weather),
 ])
@@ -453,3 +454,217 @@ def test_a_run_worker_stops_when_its_parent_dies(tmp_path: Path) -> None:
     parent.send_signal(signal.SIGKILL)
     parent.wait()
     worker.wait(timeout=30)  # raises psutil.TimeoutExpired if the orphan runs on
+
+
+# ----------------------------------------------------------------- localisation study
+
+LOC = {  # condition -> (team MAE m or None, hotspots, blob recall, samples)
+    "pf": (0.01, 4, 0.70, 600), "none": (None, 0, 0.0, 0), "odometry": (0.80, 1, 0.30, 500),
+    "gps": (0.03, 3, 0.60, 590), "truth": (0.0, 4, 0.75, 610),
+    "pf-unstable": (0.35, 2, 0.50, 550)}
+
+
+def _localisation_fake(spec: RunSpec, run_dir: Path, unstable_hot: int = 2) -> dict[str, Any]:
+    """A synthetic localisation run per arm: the PF modes carry particles, the others not;
+    pf and truth reach STOP_ALL, the rest run to the limit; seed-to-seed spread."""
+    mae, hot, recall, samples = LOC[spec.condition]
+    if spec.condition == "pf-unstable":
+        hot = unstable_hot
+    wob = 0.002 * ((spec.seed * 7) % 5)
+    none = spec.condition == "none"
+    loc = ({"mae_m": None, "rmse_m": None, "max_m": None, "samples": 0, "per_robot": {}}
+           if mae is None else {"mae_m": mae + wob, "rmse_m": 1.5 * mae + wob,
+                                "max_m": 4 * mae + wob, "samples": 100, "per_robot": {}})
+    stop = 150.0 + spec.seed if hot == 4 else None
+    res = results_dict(5, spec.seed, {"blob_recall": recall + wob, "samples": samples,
+                                      "world_coverage": 0.0 if none else 0.15 + wob},
+                       hotspots_found=hot, localisation=loc, time_to_stop_all_s=stop,
+                       sim_time_s=stop or 600.0,
+                       stop_reason="all_hotspots" if stop else "time_limit")
+    write_run(run_dir, robots=2, seed=spec.seed, ticks=60, results=res)
+    if spec.condition not in ("pf", "pf-unstable"):  # as the referee writes it without PF
+        np.savez(run_dir / "particles.npz", robot=np.zeros(0, dtype=np.int64),
+                 tick=np.zeros(0, dtype=np.int64), px=np.zeros((0, 0)), py=np.zeros((0, 0)))
+    return res
+
+
+def test_pf_unstable_is_pf_without_resampling_or_reseeding_and_keeps_its_own_alpha() -> None:
+    specs = {s.condition: s for s in grid("localisation", [3], ["agent.pf.alpha=0.95"])}
+    pf, bad = (load_config(None, specs[c].overrides) for c in ("pf", "pf-unstable"))
+    assert (pf.run.localisation, pf.agent.pf.alpha, pf.agent.pf.reinit_gate_sigma) == (
+        "pf", 0.95, load_config().agent.pf.reinit_gate_sigma)  # --set reaches pf
+    assert (bad.run.localisation, bad.agent.pf.alpha) == ("pf", 0.0)  # its own wins
+    assert bad.agent.pf.reinit_gate_sigma * bad.agent.pf.gps_sigma_m > 1e3  # guard off (m)
+    assert specs["pf-unstable"].name == "pf-unstable-s003" and bad.run.robots == 5
+
+
+def test_localisation_report_has_every_verdict_and_the_success_table(tmp_path: Path) -> None:
+    records, report = run_experiment("localisation", SEEDS8, tmp_path, plots=False,
+                                     execute=_localisation_fake, progress=None)
+    assert [r["status"] for r in records] == ["ok"] * 48
+    text = report.read_text()
+    for name in ("H2a", "H2b", "H2c", "H2d"):
+        assert f"**{name}** **held**" in text, name
+    assert "Holm over the 6 tests" in text
+    assert "| pf-unstable | pf-unstable paper |" in text  # the paper's 0.363 m beside it
+    section = text.split("## Localisation error and mission success")[1].split("## ")[0]
+    rows = {ln.split(" | ")[0].strip("| "): ln for ln in section.splitlines()
+            if ln.startswith("| ")}
+    assert rows["none"].split(" | ")[1:3] == ["0/8", "--"]  # PF-off: no estimate, no MAE
+    assert rows["pf"].split(" | ")[-1].strip(" |") == "8/8"
+    assert rows["odometry"].split(" | ")[-1].strip(" |") == "0/8"
+    # larger error, fewer hotspots: a clearly negative rank correlation over 40 runs
+    rho = float(section.split("- hotspots validated: rho = ")[1].split(",")[0])
+    assert rho < -0.5 and "Across the 40 runs with a team MAE" in section
+
+
+def test_clouds_at_a_fixed_time_for_the_pf_arms_of_a_common_seed(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rant.experiments.definitions import experiment
+    from rant.experiments.report import cloud_figures
+
+    failing = {("pf", 1)}
+
+    def fake(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
+        if (spec.condition, spec.seed) in failing:
+            raise RuntimeError("lost")
+        return _localisation_fake(spec, run_dir)
+
+    records, _ = run_experiment("localisation", [1, 2], tmp_path, plots=False, execute=fake,
+                                progress=None)
+    made = cloud_figures(experiment("localisation"), records, tmp_path / "f", 1.0)
+    assert sorted(p.name for p in made) == ["particle_clouds_at_1s.png",
+                                            "particles_at_1s_pf-unstable.png",
+                                            "particles_at_1s_pf.png"]  # PF modes only
+    assert all(p.with_suffix(".pdf").exists() for p in made)
+    # seed 1 of pf failed: both arms are drawn from seed 2, the smallest common one
+    from rant.analysis import figures
+
+    panels: list[Any] = []
+    real = figures.build_cloud_comparison
+    monkeypatch.setattr(figures, "build_cloud_comparison",
+                        lambda p: panels.extend(p) or real(p))
+    cloud_figures(experiment("localisation"), records, tmp_path / "g", 1.0)
+    assert [label for label, _, _ in panels] == ["pf, seed 2", "pf-unstable, seed 2"]
+    # at or before 1 s (tick 31) with both robots: robot 1 dies at tick 30, so tick 20
+    assert [tick for _, _, tick in panels] == [20, 20]
+    assert cloud_figures(experiment("localisation"), records, tmp_path / "h", 0.1) != []
+    gone = [{**r, "run_dir": str(tmp_path / "nowhere")} for r in records]
+    assert cloud_figures(experiment("localisation"), gone, tmp_path / "i", 1.0) == []
+
+
+def test_report_draws_clouds_at_the_default_time_for_localisation_only(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from rant.experiments import report as rp
+    from rant.experiments.definitions import experiment, sweep
+
+    asked: list[tuple[str, float]] = []
+    monkeypatch.setattr(rp, "cloud_figures", lambda exp, recs, out, t: asked.append(
+        (exp.name, t)) or [])
+    monkeypatch.setattr(rp, "make_figures", lambda *a: [])
+    monkeypatch.setattr(rp.figures, "mae_vs_success", lambda s, p: p)
+    recs = [{"condition": "pf", "value": "pf", "seed": 1, "status": "ok",
+             **flatten(results_dict(5, 1))}]
+    rp.write_report(experiment("localisation"), recs, tmp_path, [1])
+    rp.write_report(experiment("localisation"), recs, tmp_path, [1], cloud_at=60.0)
+    rp.write_report(sweep({"world.sensors.gps_period_s": [1.0]}, "g"), [], tmp_path, [1])
+    rp.write_report(experiment("coordination"), [], tmp_path, [1])
+    rp.write_report(experiment("coordination"), [], tmp_path, [1], cloud_at=30.0)
+    assert asked == [("localisation", rp.CLOUD_AT_S), ("localisation", 60.0), ("g", 120.0),
+                     ("coordination", 30.0)]
+
+
+def test_h2d_fails_when_the_unstable_filter_finds_as_many_hotspots() -> None:
+    from rant.experiments.definitions import experiment
+
+    recs = []
+    for spec in grid(experiment("localisation"), SEEDS8):
+        mae, hot, _, samples = LOC[spec.condition]
+        hot = 4 if spec.condition == "pf-unstable" else hot
+        wob = 0.002 * ((spec.seed * 7) % 5)
+        res = results_dict(5, spec.seed, {"samples": samples,
+                                          "world_coverage": 0.0 if samples == 0 else 0.1},
+                           hotspots_found=hot, localisation={
+                               "mae_m": None if mae is None else mae + wob, "rmse_m": None,
+                               "max_m": None, "samples": 0, "per_robot": {}})
+        recs.append({"condition": spec.condition, "value": spec.value, "seed": spec.seed,
+                     "status": "ok", **flatten(res)})
+    verdicts = {v.name: v for v in evaluate("localisation", recs)}
+    assert verdicts["H2c"].held is True and verdicts["H2d"].held is False
+    assert verdicts["H2d"].tests[1][1].p == 1.0  # pf - pf-unstable is 0 on every seed
+    # a folder without the extension arms (an older study) gets the paper's two only
+    old = [r for r in recs if r["condition"] in ("pf", "none", "odometry", "gps", "truth")]
+    assert [v.name for v in evaluate("localisation", old)] == ["H2a", "H2b"]
+
+
+def test_shipped_localisation_grids_load_with_their_fixed_settings() -> None:
+    from rant.experiments.definitions import load_grid
+
+    grids = TESTS.parent / "rant" / "experiments" / "grids"
+    gps = load_grid(grids / "localisation-gps.toml")
+    assert len(gps.conditions) == 8
+    cfgs = [load_config(None, s.overrides) for s in grid(gps, [1])]
+    assert {(c.world.sensors.gps_period_s, c.world.sensors.gps_dropout) for c in cfgs} == {
+        (p, d) for p in (0.256, 1.0, 2.0, 5.0) for d in (0.0, 0.3)}
+    assert {(c.run.robots, c.run.localisation, c.run.coordination) for c in cfgs} == {
+        (5, "pf", True)}
+    alpha = load_grid(grids / "localisation-alpha.toml")
+    assert [c.label for c in alpha.conditions] == [
+        "alpha=0.0", "alpha=0.2", "alpha=0.7", "alpha=0.95"]
+    # a user --set of a fixed key wins over the file (it comes later), as over a study base
+    (spec,) = grid(alpha, [1], ["run.robots=3"])[:1]
+    assert load_config(None, spec.overrides).run.robots == 3
+
+
+@pytest.mark.parametrize(("fixed", "why"), [
+    ('"run.robots=5"', "list"),
+    ('["run.bogus=1"]', "bogus"),
+    ('["run.robots=5", "run.robots=3"]', "twice"),
+    ('["supervisor.block_radius_m=0.4"]', "grid key"),
+    ('["run.seed=4"]', "per run"),
+])
+def test_bad_fixed_settings_exit_2(tmp_path: Path, fixed: str, why: str,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from rant.app.rant_cmd import main
+
+    path = tmp_path / "grid.toml"
+    path.write_text(f'set = {fixed}\n[grid]\n"supervisor.block_radius_m" = [0.4, 0.8]\n',
+                    encoding="utf-8")
+    with pytest.raises(SystemExit) as exc:
+        main(["experiment", "sweep", "--grid", str(path), "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2 and why in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def fake_block(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
+    """A plain synthetic run (for a sweep of a setting that is not localisation's)."""
+    res = results_dict(5, spec.seed)
+    write_run(run_dir, robots=2, seed=spec.seed, ticks=40, results=res)
+    return res
+
+
+def test_sweep_of_pf_settings_gets_the_success_section_but_no_verdicts(tmp_path: Path) -> None:
+    from rant.experiments.definitions import sweep
+
+    exp = sweep({"agent.pf.alpha": [0.0, 0.7]}, "alpha", fixed=["run.robots=5"])
+
+    def fake(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
+        a = float(dict(spec.levels)["agent.pf.alpha"])
+        res = results_dict(5, spec.seed, {"blob_recall": 0.4 + a / 2},
+                           hotspots_found=2 + round(2 * a),
+                           localisation={"mae_m": 0.3 - 0.2 * a + 0.01 * spec.seed,
+                                         "rmse_m": 0.4, "max_m": 1.0, "samples": 10,
+                                         "per_robot": {}})
+        write_run(run_dir, robots=2, seed=spec.seed, ticks=60, results=res)
+        return res
+
+    _, report = run_experiment(exp, [1, 2, 3], tmp_path, execute=fake, progress=None,
+                               plots=False)
+    text = report.read_text()
+    assert "Every cell also sets: `run.robots=5`." in text
+    assert "## Localisation error and mission success" in text
+    assert "A sweep is descriptive" in text
+    other = sweep({"supervisor.block_radius_m": [0.4, 0.8]}, "block")
+    _, report = run_experiment(other, [1], tmp_path / "b", execute=fake_block, progress=None,
+                               plots=False)
+    assert "## Localisation error and mission success" not in report.read_text()

@@ -293,3 +293,73 @@ def test_report_passes_each_seed_to_the_metric_figures(tmp_path: Path,
     strips = [c for c in ax.collections if isinstance(c, PathCollection)]
     np.testing.assert_allclose(strips[0].get_offsets()[:, 1], [0.31, 0.32, 0.33])
     np.testing.assert_allclose(strips[1].get_offsets()[:, 1], [0.61, 0.62, 0.63])
+
+
+# ------------------------------------------------------------------- localisation study
+
+
+def test_cloud_tick_is_the_last_full_snapshot_at_or_before_t(run: RunData) -> None:
+    # synthetic: a snapshot every 10 ticks (0.32 s); robot 2 of 3 dies at tick 100
+    assert figures.cloud_tick(run, 1.0) == 30  # 1 s = tick 31.25: the snapshot at 30
+    assert figures.cloud_tick(run, 0.32) == 10  # exactly on a snapshot's time
+    assert figures.cloud_tick(run, 2.0) == 60
+    # after the death only 2 robots report: the last snapshot with all 3 within 5 s
+    assert figures.cloud_tick(run, 5.0) == 90
+    assert figures.cloud_tick(run, 60.0) == 190  # long after: the last one (2 robots)
+    assert figures.cloud_tick(run, 0.001) == 0
+    assert figures.cloud_tick(RunData(**{**run.__dict__, "particles": None}), 1.0) is None
+
+
+def test_cloud_comparison_tells_a_tight_cloud_from_a_spread_offset_one(run: RunData) -> None:
+    pt = run.particles
+    k = 30
+    rows = pt.tick == k
+    rng = np.random.default_rng(0)
+    wide = RunData(**{**run.__dict__, "particles": type(pt)(
+        pt.robot, pt.tick, np.where(rows[:, None], pt.px + 0.4 + rng.normal(0, 0.3, pt.px.shape),
+                                    pt.px), pt.py)})
+    fig = figures.build_cloud_comparison([("pf, seed 1", run, k), ("pf-unstable, seed 1", wide, k)])
+    _assert_readable(fig)
+    tight_ax, wide_ax = _panels(fig)
+    assert tight_ax.get_title().startswith("pf, seed 1\nt = 1.0 s")
+    assert wide_ax.get_title().startswith("pf-unstable, seed 1")
+    for ax in (tight_ax, wide_ax):
+        assert UNIT.search(ax.get_xlabel()) and UNIT.search(ax.get_ylabel())
+        clouds = [c for c in ax.collections if isinstance(c, PathCollection)]
+        assert len(clouds) == np.count_nonzero(rows)  # one cloud per robot reporting at k
+        truth = next(m for m in ax.get_lines() if m.get_marker() == "+")
+        assert all(c.get_zorder() > truth.get_zorder() for c in clouds)
+    assert wide_ax.get_xlim()[1] >= 5 * tight_ax.get_xlim()[1]  # its own, wider scale
+    err = [float(ax.get_title().split("mean error ")[1].split(" cm")[0])
+           for ax in (tight_ax, wide_ax)]
+    assert err[0] < 10.0 < 30.0 < err[1]  # 5 cm telemetry noise vs a 40 cm offset
+    (leg,) = fig.legends
+    assert leg.get_texts()[0].get_text().startswith("true pose")
+
+
+def test_mae_vs_success_draws_every_run_and_marks_runs_that_never_stopped() -> None:
+    s = [figures.SuccessSeries("pf", np.array([0.008, 0.01, 0.012]), np.array([4, 4, 3]),
+                               np.array([0.7, 0.75, 0.6]), np.array([150.0, 160.0, np.nan]),
+                               np.array([150.0, 160.0, 600.0])),
+         figures.SuccessSeries("none", np.full(2, np.nan), np.zeros(2), np.zeros(2),
+                               np.full(2, np.nan), np.full(2, 600.0)),
+         figures.SuccessSeries("truth", np.zeros(2), np.array([4, 4]), np.array([0.8, 0.8]),
+                               np.array([140.0, 145.0]), np.array([140.0, 145.0]))]
+    fig = figures.build_mae_vs_success(s)
+    _assert_readable(fig)
+    hot, recall, stop = _panels(fig)
+    for ax in (hot, recall, stop):
+        assert ax.get_xscale() == "symlog" and ax.get_xlabel() == "team localisation MAE (m)"
+        assert UNIT.search(ax.get_ylabel()) or "count" in ax.get_ylabel()
+        assert ax.get_xlim()[0] == 0.0  # truth's 0 m is on the axis
+    pts = np.concatenate([c.get_offsets() for c in recall.collections])
+    assert sorted(pts[:, 1].round(6).tolist()) == [60.0, 70.0, 75.0, 80.0, 80.0]  # no 'none'
+    filled, hollow = [], []
+    for c in stop.collections:
+        (hollow if len(c.get_facecolors()) == 0 or c.get_facecolors()[0][3] == 0
+         else filled).append(np.asarray(c.get_offsets()))
+    assert np.concatenate(hollow).tolist() == [[0.012, 600.0]]  # the pf run that never stopped
+    assert sorted(np.concatenate(filled)[:, 1].tolist()) == [140.0, 145.0, 150.0, 160.0]
+    (leg,) = fig.legends
+    texts = [t.get_text() for t in leg.get_texts()]
+    assert texts == ["pf (n = 3)", "truth (n = 2)", "STOP_ALL never reached (at run end)"]
