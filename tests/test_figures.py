@@ -315,7 +315,9 @@ def test_cloud_comparison_tells_a_tight_cloud_from_a_spread_offset_one(run: RunD
     k = 30
     rows = pt.tick == k
     rng = np.random.default_rng(0)
-    wide = RunData(**{**run.__dict__, "particles": type(pt)(
+    tel = dict(run.telemetry)  # the estimate moves 0.4 m east with its spread cloud
+    tel["x"] = np.where(tel["tick"] == k, tel["x"] + 0.4, tel["x"])
+    wide = RunData(**{**run.__dict__, "telemetry": tel, "particles": type(pt)(
         pt.robot, pt.tick, np.where(rows[:, None], pt.px + 0.4 + rng.normal(0, 0.3, pt.px.shape),
                                     pt.px), pt.py)})
     fig = figures.build_cloud_comparison([("pf, seed 1", run, k), ("pf-unstable, seed 1", wide, k)])
@@ -330,9 +332,16 @@ def test_cloud_comparison_tells_a_tight_cloud_from_a_spread_offset_one(run: RunD
         truth = next(m for m in ax.get_lines() if m.get_marker() == "+")
         assert all(c.get_zorder() > truth.get_zorder() for c in clouds)
     assert wide_ax.get_xlim()[1] >= 5 * tight_ax.get_xlim()[1]  # its own, wider scale
-    err = [float(ax.get_title().split("mean error ")[1].split(" cm")[0])
+    err = [float(ax.get_title().split("estimate off by ")[1].split(" cm")[0])
            for ax in (tight_ax, wide_ax)]
-    assert err[0] < 10.0 < 30.0 < err[1]  # 5 cm telemetry noise vs a 40 cm offset
+    assert err[0] < 15.0 < 30.0 < err[1]  # 5 cm telemetry noise vs a 40 cm offset
+    # the hollow centre is the robot's TELEMETRY estimate, not the subsample's mean
+    r0 = int(pt.robot[rows][0])
+    est = figures._estimate(run, r0, k)
+    truth = figures._true_pose(run, r0, k)
+    centres = [ln for ln in tight_ax.get_lines() if ln.get_marker() == "o"]
+    assert np.allclose(np.ravel(centres[0].get_xydata()),
+                       100.0 * (np.array(est) - np.array(truth)))
     (leg,) = fig.legends
     assert leg.get_texts()[0].get_text().startswith("true pose")
 

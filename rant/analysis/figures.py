@@ -149,19 +149,45 @@ def zoom_half_width_cm(dx_cm: np.ndarray, dy_cm: np.ndarray) -> float:
     return next((s for s in ZOOM_STEPS_CM if s >= need), float(np.ceil(need)))
 
 
-def _cloud_cm(px: np.ndarray, py: np.ndarray, true: tuple[float, float] | None
+def _estimate(run: RunData, robot: int, tick: int) -> tuple[float, float] | None:
+    """The pose estimate robot ``robot`` sent in the TELEMETRY of ``tick`` (None if none)."""
+    tel = run.telemetry
+    if tel is None:
+        return None
+    idx = np.flatnonzero((tel["robot"] == robot) & (tel["tick"] == tick))
+    if not idx.size or not np.isfinite([tel["x"][idx[0]], tel["y"][idx[0]]]).all():
+        return None
+    return float(tel["x"][idx[0]]), float(tel["y"][idx[0]])
+
+
+def _cloud_cm(px: np.ndarray, py: np.ndarray, true: tuple[float, float] | None,
+              est: tuple[float, float] | None = None
               ) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """A cloud's particle offsets and its mean's offset, in cm from the true pose (or mean)."""
+    """A cloud's particle offsets and its centre's offset, in cm from the true pose (or the
+    centre). The centre is the filter's estimate ``est`` when given, else the cloud's plain
+    mean: the estimate is the weighted mean of all the particles, and when the weights are
+    degenerate (an unstable filter) the plain mean of a subsample can sit far from it."""
     ok = np.isfinite(px) & np.isfinite(py)
-    mean = (float(np.mean(px[ok])), float(np.mean(py[ok])))
-    ref = true if true is not None else mean
+    centre = est if est is not None else (float(np.mean(px[ok])), float(np.mean(py[ok])))
+    ref = true if true is not None else centre
     return ((px[ok] - ref[0]) * 100.0, (py[ok] - ref[1]) * 100.0,
-            (mean[0] - ref[0]) * 100.0, (mean[1] - ref[1]) * 100.0)
+            (centre[0] - ref[0]) * 100.0, (centre[1] - ref[1]) * 100.0)
+
+
+def _centre_label(estimates: Sequence[object]) -> str:
+    """What the hollow marker is: the estimate if every drawn robot sent one, else the mean."""
+    return "estimate" if estimates and all(e is not None for e in estimates) else "cloud mean"
+
+
+def _cm(v: float) -> str:
+    """A distance in cm, short: '1.0', '45.1', '163'."""
+    return f"{v:.1f}" if v < 100 else f"{v:.0f}"
 
 
 def _zoom_panel(ax: Axes, cloud: tuple[np.ndarray, np.ndarray, float, float], truth: bool,
                 robot: int, half: float) -> None:
-    """One robot's cloud in cm about its true pose: truth below, cloud above, hollow mean."""
+    """One robot's cloud in cm about its true pose: truth below, cloud above, hollow centre
+    (the estimate, or the cloud mean)."""
     dx, dy, mx, my = cloud
     if truth:
         ax.plot(0.0, 0.0, "+", color=style.TRUTH_COLOR, ms=12, mew=0.9, zorder=2)
@@ -175,7 +201,7 @@ def _zoom_panel(ax: Axes, cloud: tuple[np.ndarray, np.ndarray, float, float], tr
     ax.set_yticks([-half, 0.0, half])
     ax.set_xlabel("Δx (cm)")
     ax.set_ylabel("Δy (cm)")
-    err = f": {np.hypot(mx, my):.1f} cm off" if truth else ""
+    err = f": {_cm(float(np.hypot(mx, my)))} cm off" if truth else ""
     ax.set_title(f"robot {robot}{err}", color=style.robot_color(robot))
 
 
@@ -226,7 +252,9 @@ def build_particles(run: RunData, tick: int | None = None, label: str = "") -> F
                       label=style.RICHNESS_LABEL)
     zooms = right.subplots(nrow, ncol, squeeze=False)
     trues = [_true_pose(run, int(pt.robot[row]), k) for row in rows]
-    clouds = [_cloud_cm(pt.px[row], pt.py[row], t) for row, t in zip(rows, trues, strict=True)]
+    ests = [_estimate(run, int(pt.robot[row]), k) for row in rows]
+    clouds = [_cloud_cm(pt.px[row], pt.py[row], t, e)
+              for row, t, e in zip(rows, trues, ests, strict=True)]
     # one scale for every zoom panel, so clouds compare by eye
     empty = [np.zeros(0)]
     half = zoom_half_width_cm(np.concatenate([np.append(c[0], c[2]) for c in clouds] or empty),
@@ -253,7 +281,7 @@ def build_particles(run: RunData, tick: int | None = None, label: str = "") -> F
                           label="true pose"),
                    Line2D([], [], ls="", marker=".", color="0.35", label="particles"),
                    Line2D([], [], ls="", marker="o", mfc="none", mec=style.TRUTH_COLOR,
-                          label="cloud mean")]
+                          label=_centre_label(ests))]
         right.legend(handles=handles, loc="outside lower center", ncol=3)
     right.suptitle(f"Particle clouds about the true pose (±{half:g} cm)", fontsize=style.TITLE_PT)
     if label:
@@ -269,20 +297,23 @@ def build_cloud_comparison(panels: Sequence[tuple[str, RunData, int]]) -> Figure
     n = max(1, len(panels))
     ncol = min(4, n)
     nrow = -(-n // ncol)
-    fig = Figure(figsize=(min(style.PAGE_IN, 2.3 * ncol + 0.6), 2.6 * nrow + 0.7),
+    fig = Figure(figsize=(min(style.PAGE_IN, 3.0 * ncol + 0.6), 2.9 * nrow + 0.8),
                  layout="constrained")
     axes = np.asarray(fig.subplots(nrow, ncol, squeeze=False))
     robots: set[int] = set()
+    ests: list[tuple[float, float] | None] = []
     for ax, (label, run, tick) in zip(axes.flat, panels, strict=False):
         pt = run.particles
         assert pt is not None
-        clouds, errs = [], []
+        clouds, errs, mine = [], [], []
         for row in np.flatnonzero(pt.tick == tick):
             r = int(pt.robot[row])
             true = _true_pose(run, r, tick)
             if true is None:
                 continue
-            c = _cloud_cm(pt.px[row], pt.py[row], true)
+            est = _estimate(run, r, tick)
+            mine.append(est)
+            c = _cloud_cm(pt.px[row], pt.py[row], true, est)
             clouds.append((r, c))
             errs.append(np.hypot(c[2], c[3]))
         empty = [np.zeros(0)]
@@ -303,14 +334,17 @@ def build_cloud_comparison(panels: Sequence[tuple[str, RunData, int]]) -> Figure
         ax.set_yticks([-half, 0.0, half])
         ax.set_xlabel("Δx from true pose (cm)")
         ax.set_ylabel("Δy from true pose (cm)")
-        err = f"mean error {np.mean(errs):.1f} cm" if errs else "no true pose"
-        ax.set_title(f"{label}\nt = {tick * run.period_s:.1f} s, ±{half:g} cm, {err}")
+        ests += mine
+        err = (f"{_centre_label(mine)} off by {_cm(float(np.mean(errs)))} cm (mean)"
+               if errs else "no true pose")
+        ax.set_title(f"{label}\nt = {tick * run.period_s:.1f} s, ±{half:g} cm\n{err}")
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)
     handles = [Line2D([], [], ls="", marker="+", color=style.TRUTH_COLOR, ms=10,
                       label="true pose (every robot's own)"),
                *[Line2D([], [], ls="", marker="o", color=style.robot_color(r), ms=4,
-                        label=f"robot {r}: particles, ○ mean") for r in sorted(robots)]]
+                        label=f"robot {r}: particles, ○ {_centre_label(ests)}")
+                 for r in sorted(robots)]]
     fig.legend(handles=handles, loc="outside lower center", ncol=min(3, len(handles)))
     fig.suptitle("Particle clouds about the true pose (TELEMETRY subsample)")
     return fig
