@@ -122,7 +122,9 @@ def test_subprocess_runs_isolate_crashes_and_hangs(tmp_path: Path,
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get(
         "PYTHONPATH", "")]))
     specs = grid("coordination", [1, 2, 3, 4])[:4]
-    ex = SubprocessExecutor(run_fn="fake_missions:run", timeout_s=4.0)
+    # The timeout must outlast a loaded machine's interpreter start-up (6 s seen at load 20)
+    # for the runs that finish; only the hanging one (seed 4) waits it out.
+    ex = SubprocessExecutor(run_fn="fake_missions:run", timeout_s=30.0)
     records = run_specs(specs, tmp_path, ex, jobs=2, progress=None)
     by_seed = {r["seed"]: r for r in records}
     assert by_seed[1]["status"] == "ok" and by_seed[1]["metrics.f1"] == pytest.approx(0.27)
