@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from rant.core.files import npz_bytes, write_atomic
+
 
 class BeliefGrid:
     """Counts ``c_ij`` and running means ``M_ij`` of the richness samples in a square window."""
@@ -62,4 +64,6 @@ class BeliefGrid:
         arrays: dict[str, Any] = {"counts": self.counts, "means": self.means,
                                   "origin_m": origin, "cell_m": np.array(self.cell_m),
                                   "outside": np.array(self.outside), **extra}
-        np.savez_compressed(path, **arrays)
+        # Same arrays, same bytes (no timestamps): the launching host can check an agent's
+        # outputs sent over Zenoh against its own copy (rant.net.outputs).
+        write_atomic(path, npz_bytes(arrays))

@@ -25,6 +25,7 @@ from rant.core.contract import Mind
 from rant.core.keys import Keys
 from rant.core.messages import Codec, EnvState, Hello, Ready, Sensors, Stop
 from rant.net.lifecycle import WorldGoneError, run_dir, run_id
+from rant.net.outputs import collect, send
 from rant.net.radio import put, write_stats
 from rant.net.reactor import serve
 from rant.net.runconfig import query_runs
@@ -229,6 +230,8 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
         finally:
             if code != 2:  # a refused agent was never in the run: its files would be noise
                 finish(host, minds, out, time.monotonic() - t0)
+            if code in (0, 130):  # the world is there (or may be): the run folder is its
+                deliver(host, out)
     return code
 
 
@@ -247,3 +250,37 @@ def finish(host: AgentHost, minds: dict[int, Mind], out: Path, wall_time_s: floa
         write_stats(out / "proc" / f"agent-{r}.json",
                     {**stats, "wall_time_s": wall_time_s, "hosted_with": robots,
                      "inbox_max": host.node.max_backlog})
+
+
+def deliver(host: AgentHost, out: Path) -> None:
+    """Offer each hosted robot's outputs, as written under ``out``, to the world, which
+    writes them into the launching host's run folder unless they are there already
+    (rant.net.outputs). Gives up when the world's token goes, or after
+    ``faults.outputs_timeout_s`` in all; the local copy stays either way."""
+    cfg = host.cfg
+
+    def world_gone() -> str | None:
+        for item in host.node.drain():
+            if item.topic == "alive":
+                host.handle(item)
+        return None if host.world_alive else "the world has left"
+
+    end = time.monotonic() + cfg.faults.outputs_timeout_s
+    for r in sorted(host.cores):
+        bundle = collect(out, r)
+        try:
+            status, detail = send(host.node.session, host.keys, bundle,
+                                  cfg.transport.outputs_chunk_bytes, cfg.clock.outputs_query_s,
+                                  max(0.0, end - time.monotonic()), world_gone)
+        except KeyboardInterrupt:
+            log.error("robot %d: interrupted while sending its outputs to the world; they "
+                      "are in %s", r, out)
+            return
+        if status == "present":
+            log.info("robot %d: outputs already in the run's folder (same host)", r)
+        elif status == "stored":
+            log.info("robot %d: outputs sent to the run's folder (%d files, %d bytes)", r,
+                     len(bundle.files), len(bundle.blob))
+        else:
+            log.error("robot %d: outputs not delivered to the run's folder (%s: %s); they "
+                      "are in %s", r, status, detail, out)

@@ -23,13 +23,14 @@ from rant.core.keys import Keys
 from rant.core.messages import Codec, Ready, SupervisorDone
 from rant.core.messages import WheelCmd as Cmd
 from rant.net.barrier import Barrier
-from rant.net.lifecycle import begin_loop, run_dir, run_id
+from rant.net.lifecycle import begin_loop, run_dir, run_id, run_path
 from rant.net.radio import Counters, write_stats
 from rant.net.reactor import serve
 from rant.net.roster import Roster
 from rant.net.transport import Deadline, Inbound, Node, make_config
 from world.admission import Admission, StartupError
 from world.announce import Announcer
+from world.outputs import OutputsDesk
 from world.supervisor_link import SupervisorLostError, SupervisorWatch
 from world.ticker import Ticker
 
@@ -49,6 +50,8 @@ class WorldProcess:
         self.phase, self.barrier, self.stop_reason = JOIN, Barrier(0, set()), ""
         self.say = Announcer(cfg, node, k)
         self.gate = Admission(cfg, node, k, self.say.digest)  # config served, READYs checked
+        self.outputs = OutputsDesk(cfg, node, k, run_path(cfg))  # agents' outputs, at the end
+        self.stats: dict[str, object] = {}  # proc/world.json as finish() wrote it
         self.peers: set[str] = set()  # liveliness tokens seen alive, "role/id"
         self.stopping, self.loop_started = False, cast(float | None, None)
         self.joining, self.stall = Deadline(cfg.clock.startup_timeout_s), Deadline(0.0)
@@ -145,6 +148,7 @@ class WorldProcess:
     def idle(self, timed_out: bool) -> None:
         """Timers: join hellos and timeout, stall warnings, the supervisor's restart wait."""
         self.gate.serve()
+        self.outputs.serve()
         if self.phase == JOIN:
             if self.joining.expired():
                 raise self.gate.startup_error(self.n, self.roster.pending, self.sup.ready)
@@ -174,6 +178,11 @@ class WorldProcess:
         serve(self, lambda: self.phase == OVER)
         return self.stop_reason
 
+    def agents_alive(self) -> set[int]:
+        """Robots whose agent's liveliness token is up now."""
+        return {int(i) for p in self.peers for role, _, i in [p.partition("/")]
+                if role == "agent" and i.isdigit()}
+
     def announce_stop(self, reason: str) -> None:
         """Tell every process the run is over."""
         self.stop_reason, self.stopping, self.phase = reason, True, OVER
@@ -199,7 +208,13 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
             proc.announce_stop("interrupted")
         finally:
             finish(proc, out, time.monotonic() - t0)
-            linger(proc, cfg.faults.stop_linger_s)
+            try:
+                linger(proc, cfg.faults.stop_linger_s)
+            except KeyboardInterrupt:
+                proc.outputs.interrupted = True  # stopped while it waited: say so per robot
+                code = code or 130
+            finally:
+                record_outputs(proc, out)
     return code
 
 
@@ -215,7 +230,7 @@ def finish(proc: WorldProcess, out: Path, wall_time_s: float) -> None:
     proc.stopping = True
     tk = proc.ticker
     tk.truth.save(out, tk.tick)
-    write_stats(out / "proc" / "world.json", {
+    proc.stats = {
         "role": "world", "ticks": tk.tick, "sim_time_s": tk.tick * proc.cfg.clock.period_s,
         "stop_reason": proc.stop_reason, "robots_lost": proc.roster.lost,
         "robots_joined": proc.roster.joined, "wall_time_s": wall_time_s,
@@ -225,17 +240,35 @@ def finish(proc: WorldProcess, out: Path, wall_time_s: float) -> None:
         "invalid": proc.codec.invalid, "timing": tk.timing.summary(),
         "loop_wall_s": (time.monotonic() - proc.loop_started) if proc.loop_started else 0.0,
         "startup": proc.gate.startup,
-    })
+    }
+    write_stats(out / "proc" / "world.json", proc.stats)
     proc.gate.close()
+
+
+def record_outputs(proc: WorldProcess, out: Path) -> None:
+    """Add what came of every agent's outputs to ``proc/world.json`` (``agent_outputs``),
+    once the world has stopped waiting for them, and stop serving."""
+    account = proc.outputs.account(proc.roster, proc.agents_alive(), proc.ticker.tick)
+    write_stats(out / "proc" / "world.json", {**proc.stats, "agent_outputs": account})
+    proc.outputs.close()
 
 
 def linger(proc: WorldProcess, timeout: float) -> None:
     """Stay until every other process has left (their tokens gone), so none of them
-    mistakes the world's exit for a crash; give up after ``timeout`` seconds."""
-    deadline = Deadline(timeout)
-    while any(p.split("/")[0] in ("agent", "supervisor") for p in proc.peers):
-        item = proc.node.next(deadline.left())
-        if item is None:
+    mistakes the world's exit for a crash, giving up after ``timeout`` seconds; and
+    meanwhile until every agent still alive has delivered its outputs, giving up on them
+    after ``faults.outputs_timeout_s`` (world.outputs, rant.net.outputs)."""
+    tokens = Deadline(timeout)
+    outputs = Deadline(proc.cfg.faults.outputs_timeout_s)
+    poll_s = proc.cfg.clock.outputs_poll_s
+    while True:
+        proc.outputs.serve()  # before looking at tokens: a last chunk may be waiting
+        owed = [] if outputs.expired() else proc.outputs.owed(proc.agents_alive())
+        others = any(p.split("/")[0] in ("agent", "supervisor") for p in proc.peers)
+        if not owed and (not others or tokens.expired()):
             return
-        if item.topic == "alive":
+        # Queries land in a FIFO channel with no wake-up: look every poll_s while some are
+        # owed; otherwise only tokens are awaited, on the inbox.
+        item = proc.node.next(min(poll_s, outputs.left()) if owed else tokens.left())
+        if item is not None and item.topic == "alive":
             proc.handle(item)

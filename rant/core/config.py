@@ -65,6 +65,8 @@ class ClockSection:
     one_process_idle_s: float
     config_query_s: float
     join_notice_s: float
+    outputs_query_s: float
+    outputs_poll_s: float
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,8 @@ class TransportSection:
     connect_retry_first_ms: int
     connect_retry_max_ms: int
     connect_retry_factor: float
+    outputs_chunk_bytes: int
+    outputs_max_bytes: int
 
 
 @dataclass(frozen=True)
@@ -88,6 +92,7 @@ class FaultsSection:
     stop_grace_s: float
     kill_grace_s: float
     stop_linger_s: float
+    outputs_timeout_s: float
 
 
 @dataclass(frozen=True)
@@ -546,18 +551,21 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
         fail("clock.realtime_factor", "must be positive")
     for key in ("rejoin_hello_period_s", "ready_repeat_s", "progress_period_s", "poll_s",
                 "world_poll_s", "launcher_poll_s", "progress_line_s", "config_query_s",
-                "join_notice_s"):
+                "join_notice_s", "outputs_query_s", "outputs_poll_s"):
         if getattr(cfg.clock, key) <= 0:
             fail(f"clock.{key}", "must be positive")
-    for key in ("stop_grace_s", "kill_grace_s", "stop_linger_s"):
+    for key in ("stop_grace_s", "kill_grace_s", "stop_linger_s", "outputs_timeout_s"):
         if getattr(cfg.faults, key) < 0:
             fail(f"faults.{key}", "must not be negative")
     t = cfg.transport
-    for key in ("lease_ms", "keep_alives_per_lease", "connect_retry_first_ms"):
+    for key in ("lease_ms", "keep_alives_per_lease", "connect_retry_first_ms",
+                "outputs_chunk_bytes", "outputs_max_bytes"):
         if getattr(t, key) < 1:
             fail(f"transport.{key}", "must be at least 1")
     if t.connect_retry_max_ms < t.connect_retry_first_ms:
         fail("transport.connect_retry_max_ms", "must be at least connect_retry_first_ms")
+    if t.outputs_chunk_bytes > 64 * 2**20:  # rant.core.messages.OUTPUT_CHUNK_MAX
+        fail("transport.outputs_chunk_bytes", "must be at most 67108864 (64 MiB)")
     if t.connect_retry_factor < 1.0:
         fail("transport.connect_retry_factor", "must be at least 1")
     for name in ("clear", "fog", "rain"):
@@ -613,9 +621,10 @@ PER_PROCESS_KEYS = frozenset({
     "clock.rejoin_hello_period_s", "clock.ready_repeat_s", "clock.progress_period_s",
     "clock.poll_s", "clock.world_poll_s", "clock.launcher_poll_s", "clock.progress_line_s",
     "clock.one_process_idle_s", "clock.config_query_s", "clock.join_notice_s",
+    "clock.outputs_query_s", "clock.outputs_poll_s",
     "faults.supervisor_restart_timeout_s", "faults.supervisor_restarts",
     "faults.reconnect_timeout_s", "faults.stop_grace_s", "faults.kill_grace_s",
-    "faults.stop_linger_s",
+    "faults.stop_linger_s", "faults.outputs_timeout_s",
     "experiments.*",
 })
 

@@ -15,6 +15,9 @@ One function per key so no process spells a key by hand. The tree:
 - ``supervisor/maps`` — the shared maps every snapshot period (observers only)
 - ``config`` — the world's queryable: the run's resolved config TOML and run id, so an
   agent started with ``--connect`` alone learns the run (``rant/*/config`` finds the runs)
+- ``outputs/<k>`` — the world's queryable for robot ``k``'s outputs at the end of the run:
+  the agent asks with its files as the payload, so the launching host's run folder holds
+  them whatever host the agent ran on (rant.net.outputs)
 """
 
 from __future__ import annotations
@@ -99,6 +102,10 @@ class Keys:
     def config(self) -> str:
         """World's queryable: the run's resolved config (agents fetch it to join)."""
         return f"{self.root}/config"
+
+    def outputs(self, robot: int | str) -> str:
+        """Agent ``robot`` -> world (a query carrying its files): its outputs at the end."""
+        return f"{self.root}/outputs/{robot}"
 
     def alive(self, role: str, ident: int | str = 0) -> str:
         """Liveliness token of a process."""

@@ -112,6 +112,56 @@ class RunConfig(_Msg, tag="RUN_CONFIG", frozen=True):
     config: Digest  # its digest, so the agent can check what it loaded
 
 
+# ------------------------------------------------ an agent's outputs at the end (lossless)
+
+Sha256 = Annotated[str, Meta(min_length=64, max_length=64, pattern="^[0-9a-f]*$")]
+OUTPUT_CHUNK_MAX = 64 * 2**20  # bytes: the largest chunk a receiver decodes at all
+OUTPUT_FILES_MAX = 1000  # files in one robot's outputs: a sanity bound
+
+
+class OutputFile(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """One file of a robot's outputs: its path under the run folder, size and SHA-256."""
+
+    path: Annotated[str, Meta(min_length=1, max_length=256)]
+    size: Annotated[int, Meta(ge=0, le=2**40)]
+    sha256: Sha256
+
+
+class OutputsOffer(_Msg, tag="OUTPUTS_OFFER", frozen=True):
+    """Agent -> world (a query on ``outputs/<robot>``): the files it wrote at the end, and
+    the bundle (``rant.net.outputs``) that carries them in ``chunks`` pieces."""
+
+    robot: RobotId
+    digest: Sha256  # SHA-256 of the whole bundle
+    size: Annotated[int, Meta(ge=0, le=2**40)]
+    chunks: Count
+    files: Annotated[list[OutputFile], Meta(max_length=OUTPUT_FILES_MAX)]
+
+
+class OutputsChunk(_Msg, tag="OUTPUTS_CHUNK", frozen=True):
+    """Agent -> world (a query on ``outputs/<robot>``): piece ``index`` of the offered bundle."""
+
+    robot: RobotId
+    digest: Sha256
+    index: Count
+    data: Annotated[bytes, Meta(max_length=OUTPUT_CHUNK_MAX)]
+
+
+class OutputsAnswer(_Msg, tag="OUTPUTS_ANSWER", frozen=True):
+    """World -> the asking agent: ``present`` (already in the run folder, nothing to send),
+    ``send`` (chunk ``next`` is wanted), ``stored`` (written into the run folder) or
+    ``refused`` (``reason`` says why; the agent stops trying)."""
+
+    robot: RobotId
+    digest: Sha256
+    status: Literal["present", "send", "stored", "refused"]
+    next: Count = 0
+    reason: Annotated[str, Meta(max_length=400)] = ""
+
+
+OutputsQuery = OutputsOffer | OutputsChunk
+
+
 class TickStart(_Msg, tag="TICK", frozen=True):
     """World -> supervisor: tick ``tick`` has begun; ``live`` agents take part in it."""
 

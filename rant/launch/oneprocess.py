@@ -35,7 +35,7 @@ from supervisor.environment import write_environment_state
 from supervisor.process import SupervisorProcess, default_judge
 from supervisor.process import finish as finish_supervisor
 from world.admission import StartupError
-from world.process import OVER, WorldProcess, default_sim
+from world.process import OVER, WorldProcess, default_sim, record_outputs
 from world.process import finish as finish_world
 from world.supervisor_link import SupervisorLostError
 
@@ -104,6 +104,9 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
             finish_supervisor(sup, out, wall)
             for host in hosts:
                 finish_agents(host, minds, out, wall)
+            # Every agent wrote into this very folder: nothing to collect over Zenoh.
+            world.outputs.note_local(range(cfg.run.robots))
+            record_outputs(world, out)
             for node in nodes:
                 node.close()
     return code

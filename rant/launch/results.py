@@ -90,6 +90,7 @@ def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted:
         "time_to_stop_all_s": None,
         "metrics": {},
         "localisation": {},
+        "agent_outputs": agent_outputs(out, cfg.run.robots, world),
     }
     if error is not None:
         results["error"] = error
@@ -100,6 +101,35 @@ def assemble_results(cfg: Config, out: Path, wall_time_s: float, *, interrupted:
             log.warning("evaluation failed: %s", exc)
             results["evaluation_error"] = f"{type(exc).__name__}: {exc}"
     return typed(_clean(results))
+
+
+def agent_outputs(out: Path, robots: int, world: dict[str, Any]) -> dict[str, Any]:
+    """Whose outputs the run folder holds and why any are missing (``AgentOutputs``).
+
+    The folder is the judge: a robot's outputs are there when ``proc/agent-K.json`` is
+    (the agent, and the world receiving them, write it last). The world's account
+    (``agent_outputs`` in ``proc/world.json``, world.outputs) says how they came or why
+    they did not; without it (the world was killed, or an older world) the reason says so.
+    """
+    account = world.get("agent_outputs")
+    told = account if isinstance(account, dict) else {}
+    local, received, missing = [], [], []
+    for r in range(robots):
+        entry = told.get(str(r))
+        entry = entry if isinstance(entry, dict) else {}
+        if (out / "proc" / f"agent-{r}.json").is_file():
+            (received if entry.get("status") == "received" else local).append(r)
+            continue
+        reason = entry.get("reason") if entry.get("status") == "missing" else None
+        if not reason and entry:
+            reason = (f"the world recorded them as {entry.get('status')}, but "
+                      f"proc/agent-{r}.json is not in the run folder")
+        if not reason:
+            reason = ("not in the run folder, and the world gave no account of them (it "
+                      "ended before collecting them: killed, or it never ran)")
+        missing.append({"robot": r, "reason": str(reason)})
+    return {"complete": not missing, "local": local, "received": received,
+            "missing": missing}
 
 
 def typed(results: dict[str, Any]) -> dict[str, Any]:
@@ -139,6 +169,18 @@ def _fmt(v: Any, pct: bool = False) -> str:
     return str(v)
 
 
+def _outputs_line(block: Any) -> str:
+    """"all 5 in the run folder (2 received)" or "missing: robot 3 (why)"."""
+    if not isinstance(block, dict):
+        return "-"
+    missing = block.get("missing") or []
+    if missing:
+        return "missing: " + "; ".join(f"robot {m['robot']} ({m['reason']})" for m in missing)
+    n = len(block.get("local") or []) + len(block.get("received") or [])
+    got = len(block.get("received") or [])
+    return f"all {n} in the run folder" + (f" ({got} received over Zenoh)" if got else "")
+
+
 def print_summary(results: dict[str, Any], out: Path, stream: TextIO) -> None:
     """One screen of what the run did."""
     m = results.get("metrics") or {}
@@ -166,6 +208,7 @@ def print_summary(results: dict[str, Any], out: Path, stream: TextIO) -> None:
          f"{msg.get('sent')} / {msg.get('dropped')} / {msg.get('invalid')}"),
         ("robots lost", ", ".join(f"{x['robot']}@{x['tick']}"
                                   for x in results.get("robots_lost", [])) or "none"),
+        ("agent outputs", _outputs_line(results.get("agent_outputs"))),
     ]
     width = max(len(k) for k, _ in rows)
     stream.write("\n".join(f"  {k:<{width}}  {v}" for k, v in rows) + "\n")

@@ -7,8 +7,10 @@ reports something new: the writer logs any key the schema would drop, and a test
 the evaluator's output to the schema.
 
 Schema versions: 0 = files written before the schema (digests inline in
-``messages.per_process``; read and migrated); 1 = this one (``schema_version``,
-``rant_version``, ``git_commit``; digests in their own ``digests`` block).
+``messages.per_process``; read and migrated); 1 = ``schema_version``, ``rant_version``,
+``git_commit``; digests in their own ``digests`` block; 2 = this one: ``agent_outputs``
+says whose outputs are in the run folder, how they got there and why any are missing
+(``None`` when read from an older file, which did not record it).
 Unknown keys are ignored on reading, so a folder written by a newer RANT still loads.
 """
 
@@ -21,7 +23,7 @@ from typing import Any
 
 import msgspec
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 class _Block(msgspec.Struct, frozen=True, kw_only=True):
@@ -108,6 +110,25 @@ class SupervisorRestart(_Block, frozen=True, kw_only=True):
     cause: str = ""
 
 
+class MissingOutputs(_Block, frozen=True, kw_only=True):
+    """A robot whose outputs are not in the run folder, and why in words."""
+
+    robot: int
+    reason: str
+
+
+class AgentOutputs(_Block, frozen=True, kw_only=True):
+    """Whose outputs (``agent_K/``, ``proc/agent-K.json``) the run folder holds: ``local``
+    (the agent wrote them there itself: same host or a shared disk), ``received`` (sent
+    over Zenoh at the end and written by the world, rant.net.outputs), ``missing`` with
+    the reason; ``complete`` when none is missing."""
+
+    complete: bool = True
+    local: tuple[int, ...] = ()
+    received: tuple[int, ...] = ()
+    missing: tuple[MissingOutputs, ...] = ()
+
+
 class Results(_Block, frozen=True, kw_only=True):
     """Everything ``results.json`` holds; attribute access (``res.metrics.blob_recall``)."""
 
@@ -137,6 +158,7 @@ class Results(_Block, frozen=True, kw_only=True):
     time_to_stop_all_s: float | None = None
     metrics: Metrics = Metrics()
     localisation: Localisation = Localisation()
+    agent_outputs: AgentOutputs | None = None  # None: a file of schema < 2
     error: str | None = None
     evaluation_error: str | None = None
 

@@ -40,9 +40,14 @@ def run_id(cfg: Config) -> str:
     return cfg.run.run_id or DEFAULT_RUN_ID
 
 
+def run_path(cfg: Config) -> Path:
+    """The run folder's path (not created): ``run.out``, or ``runs/<run id>``."""
+    return Path(cfg.run.out) if cfg.run.out else Path("runs") / run_id(cfg)
+
+
 def run_dir(cfg: Config) -> Path:
     """The run folder (created)."""
-    path = Path(cfg.run.out) if cfg.run.out else Path("runs") / run_id(cfg)
+    path = run_path(cfg)
     path.mkdir(parents=True, exist_ok=True)
     return path
 

@@ -103,15 +103,19 @@ def world_grants(k: Keys, robots: int) -> dict[str, Flows]:
     }
     for r in range(robots):
         watch = [k.alive("world"), k.alive("supervisor")]
-        # The run's config (rant.net.runconfig): an agent may ask for it, nothing else.
+        # The run's config (rant.net.runconfig): an agent may ask for it; and it may hand
+        # in its own outputs at the end (rant.net.outputs: a query carrying its files on
+        # outputs/K, answered on that key only). The world's one queryable spans
+        # outputs/*, so its declaration may reach every agent; queries and replies may not.
         out[agent_role(r)] = Flows(
             ingress={PUT: [k.cmd(r), k.ready("agent", r)], SUB: _agent_subscriptions(k, r),
                      TOKEN: [k.alive("agent", r)], LSUB: watch, LQUERY: watch,
-                     QUERY: [k.config()]},
+                     QUERY: [k.config(), k.outputs(r)]},
             egress={PUT: [k.sensors(r), k.hello("world"), k.stop()],
                     SUB: [k.cmd("*"), f"{k.root}/clock/ready/**"],
                     TOKEN: [k.alive("world")], LSUB: [alive], LQUERY: [alive],
-                    QUERYABLE: [k.config()], REPLY: [k.config()]})
+                    QUERYABLE: [k.config(), k.outputs("*")],
+                    REPLY: [k.config(), k.outputs(r)]})
     return out
 
 
