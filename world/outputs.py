@@ -10,6 +10,7 @@ gone without having sent them is not waited for: its outputs went with it.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -30,10 +31,21 @@ class OutputsDesk:
         self.collector = Collector(node.session, keys, self.robots, out,
                                    cfg.transport.outputs_max_bytes)
         self.interrupted = False  # the world was stopped while it still waited
+        self.poll_s = cfg.clock.outputs_poll_s
+        self.next_look = 0.0
 
     def serve(self) -> None:
         """Answer the offers and chunks waiting now (polled from the world's timers)."""
         self.collector.serve()
+
+    def look(self) -> None:
+        """:meth:`serve` at most every ``clock.outputs_poll_s``: the world's idle runs after
+        every sample, and an empty channel costs 2 us a look (measured), for offers that
+        come once per agent, mostly after STOP."""
+        now = time.monotonic()
+        if now >= self.next_look:
+            self.next_look = now + self.poll_s
+            self.collector.serve()
 
     def owed(self, alive: set[int]) -> list[int]:
         """Robots whose process is alive and whose outputs have not come yet."""

@@ -148,7 +148,7 @@ class WorldProcess:
     def idle(self, timed_out: bool) -> None:
         """Timers: join hellos and timeout, stall warnings, the supervisor's restart wait."""
         self.gate.serve()
-        self.outputs.serve()
+        self.outputs.look()
         if self.phase == JOIN:
             if self.joining.expired():
                 raise self.gate.startup_error(self.n, self.roster.pending, self.sup.ready)
