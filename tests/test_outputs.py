@@ -16,6 +16,7 @@ import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -79,13 +80,14 @@ def write_outputs(folder: Path, robot: int, size: int = 50_000, seed: int = 0) -
 
 
 @contextmanager
-def world(run: Path, robots: int = 2, max_bytes: int = 2**30, secure: Path | None = None
-          ) -> Iterator[tuple[str, Collector]]:
-    """A world session listening on loopback with the collector served on a thread (the
-    world's idle)."""
-    endpoint = free_tcp_endpoint()
+def world(run: Path, robots: int = 2, max_bytes: int = 2**30, secure: Path | None = None,
+          router: str | None = None) -> Iterator[tuple[str, Collector]]:
+    """A world session listening on loopback (or dialling ``router``) with the collector
+    served on a thread (the world's idle)."""
+    endpoint = router or free_tcp_endpoint()
     tr = transport(secure)
-    with zenoh.open(make_config(tr, [endpoint], [], "world")) as session:
+    listen, connect = ([], [endpoint]) if router else ([endpoint], [])
+    with zenoh.open(make_config(tr, listen, connect, "world")) as session:
         col = Collector(session, K, robots, run, max_bytes)
         done = threading.Event()
 
@@ -109,8 +111,10 @@ def transport(secure: Path | None) -> TransportSection:
     return load_config(overrides=extra).transport
 
 
-def agent(endpoint: str, robot: int = 0, secure: Path | None = None) -> zenoh.Session:
-    return zenoh.open(make_config(transport(secure), [], [endpoint], f"agent-{robot}"))
+def agent(endpoint: str, robot: int = 0, secure: Path | None = None,
+          mode: str = "peer") -> zenoh.Session:
+    tr = replace(transport(secure), mode=mode)
+    return zenoh.open(make_config(tr, [], [endpoint], f"agent-{robot}"))
 
 
 def files_of(folder: Path) -> dict[str, bytes]:
@@ -206,6 +210,32 @@ def test_under_secure_an_agent_may_hand_in_its_own_outputs_and_no_other(tmp_path
         assert send(s, K, collect(elsewhere, 1), 8192, 0.5, 2.0)[0] == "failed"
     assert set(col.settled) == {0} and col.invalid == 0
     assert (run / "agent_0").is_dir() and not (run / "agent_1").exists()
+
+
+def test_the_generated_router_carries_outputs_and_holds_each_agent_to_its_own(
+        tmp_path: Path) -> None:
+    """router.json5 opened as a router session here (no zenohd binary on this machine): the
+    world (a peer) and agent-0 (a client) dial it only; robot 0's outputs go through, an
+    offer of robot 1's by agent-0 is refused by the router's own ACL."""
+    from rant.security.generate import main as generate
+
+    secure = tmp_path / "secure"
+    assert generate(["generate", "--robots", "2", "--out", str(secure)]) == 0
+    port = free_port_pair()
+    conf = json.loads((secure / "router.json5").read_text())
+    conf["listen"]["endpoints"] = [f"tcp/127.0.0.1:{port}"]
+    (tmp_path / "router.json5").write_text(json.dumps(conf))
+    run, elsewhere = tmp_path / "run", tmp_path / "host-b"
+    write_outputs(elsewhere, 0)
+    write_outputs(elsewhere, 1)
+    ep = f"tcp/127.0.0.1:{port}"
+    with zenoh.open(zenoh.Config.from_file(str(tmp_path / "router.json5"))), \
+            world(run, secure=secure, router=ep) as (_, col), \
+            agent(ep, 0, secure, mode="client") as s:
+        assert send(s, K, collect(elsewhere, 0), 8192, 2.0, 30.0)[0] == "stored"
+        assert send(s, K, collect(elsewhere, 1), 8192, 0.5, 2.0)[0] == "failed"
+    assert set(col.settled) == {0} and col.invalid == 0
+    assert files_of(run) == {p: d for p, d in files_of(elsewhere).items() if "1" not in p}
 
 
 # --- the account in results.json ------------------------------------------------------------
