@@ -46,7 +46,8 @@ def fetch_or_exit(args: argparse.Namespace, overrides: list[str], prog: str) -> 
         print(f"{prog}: error: {exc}", file=sys.stderr)
         raise SystemExit(2) from exc
     print(f"{prog}: joining run {run.run_id} ({cfg.run.robots} robots, seed {cfg.run.seed}, "
-          f"outputs under {cfg.run.out or 'runs/' + run.run_id})", file=sys.stderr)
+          f"outputs under {cfg.run.out or 'runs/' + run.run_id}, then handed to the world's "
+          "run folder)", file=sys.stderr)
     return cfg
 
 
