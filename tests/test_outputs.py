@@ -263,9 +263,9 @@ def test_the_worlds_account_gives_each_reason() -> None:
 
     class Desk(OutputsDesk):
         def __init__(self) -> None:  # the account only, no session
-            self.robots, self.timeout_s, self.interrupted = 4, 30.0, False
+            self.robots, self.timeout_s, self.interrupted, self.stop_at = 4, 30.0, False, 10.0
             self.collector = type("C", (), {"settled": {0: {"status": "received"}},
-                                            "transfers": {}})()
+                                            "settled_at": {0: 10.25}, "transfers": {}})()
             self.out = Path("/nonexistent")
 
     roster = Roster()
@@ -274,7 +274,7 @@ def test_the_worlds_account_gives_each_reason() -> None:
     roster.on_token(1, False, 40)
     desk = Desk()
     acc = desk.account(roster, alive={2}, tick=100)
-    assert acc["0"] == {"status": "received"}
+    assert acc["0"] == {"status": "received", "after_stop_s": 0.25}
     assert "lost at tick 40" in acc["1"]["reason"]
     assert "faults.outputs_timeout_s = 30 s" in acc["2"]["reason"]
     assert "never joined" in acc["3"]["reason"]

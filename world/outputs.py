@@ -33,6 +33,7 @@ class OutputsDesk:
         self.interrupted = False  # the world was stopped while it still waited
         self.poll_s = cfg.clock.outputs_poll_s
         self.next_look = 0.0
+        self.stop_at: float | None = None  # time.monotonic() the world began to wait (STOP)
 
     def serve(self) -> None:
         """Answer the offers and chunks waiting now (polled from the world's timers)."""
@@ -69,6 +70,9 @@ class OutputsDesk:
             done = self.collector.settled.get(r)
             if done is not None and done.get("status") != "refused":
                 out[str(r)] = dict(done)
+                at = self.collector.settled_at.get(r)
+                if at is not None and self.stop_at is not None:
+                    out[str(r)]["after_stop_s"] = round(at - self.stop_at, 4)  # wall, < 0: mid-run
                 continue
             out[str(r)] = {"status": "missing", "reason": self._why(
                 r, done, roster, alive, lost_at.get(r), tick)}

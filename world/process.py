@@ -258,6 +258,7 @@ def linger(proc: WorldProcess, timeout: float) -> None:
     mistakes the world's exit for a crash, giving up after ``timeout`` seconds; and
     meanwhile until every agent still alive has delivered its outputs, giving up on them
     after ``faults.outputs_timeout_s`` (world.outputs, rant.net.outputs)."""
+    proc.outputs.stop_at = time.monotonic()
     tokens = Deadline(timeout)
     outputs = Deadline(proc.cfg.faults.outputs_timeout_s)
     poll_s = proc.cfg.clock.outputs_poll_s

@@ -218,6 +218,7 @@ class Collector:
             session.declare_queryable(keys.outputs("*"),
                                       zenoh.handlers.FifoChannel(CHANNEL_SIZE)))
         self.settled: dict[int, dict[str, object]] = {}
+        self.settled_at: dict[int, float] = {}  # robot -> time.monotonic() it was settled
         self.transfers: dict[int, _Transfer] = {}
         self.stored: dict[int, str] = {}  # robot -> digest of the bundle written last
         self.invalid = 0  # queries that did not decode or named another robot than their key
@@ -280,6 +281,7 @@ class Collector:
         if self._present(msg.files):
             self.settled[r] = {"status": "local", "files": len(msg.files),
                                "bytes": sum(f.size for f in msg.files)}
+            self.settled_at[r] = time.monotonic()
             return self._answer(msg, "present")
         t = self.transfers.get(r)
         if t is None or t.offer.digest != msg.digest:
@@ -337,6 +339,7 @@ class Collector:
         self.stored[msg.robot] = t.offer.digest
         self.settled[msg.robot] = {"status": "received", "files": len(pairs),
                                    "bytes": t.size, "chunks": len(t.parts)}
+        self.settled_at[msg.robot] = time.monotonic()
         log.info("robot %d's outputs received: %d files, %d bytes in %d chunks",
                  msg.robot, len(pairs), t.size, len(t.parts))
         return self._answer(msg, "stored")
