@@ -25,6 +25,7 @@ from rant.core.contract import Mind
 from rant.core.keys import Keys
 from rant.core.messages import Codec, EnvState, Hello, Ready, Sensors, Stop
 from rant.net.lifecycle import WorldGoneError, run_dir, run_id
+from rant.net.livestats import live_stats
 from rant.net.radio import put, write_stats
 from rant.net.reactor import serve
 from rant.net.runconfig import query_runs
@@ -189,7 +190,10 @@ class AgentHost:
 
     def run(self) -> None:
         """Join the run, then step every core whenever its tick is complete, until STOP."""
-        serve(self, lambda: self.stop is not None)
+        name = f"agent-{min(self.cores)}"
+        serve(self, lambda: self.stop is not None, live_stats(
+            self.cfg.clock.live_stats_s, run_dir(self.cfg), name, {name: self.node},
+            lambda: max((c.ticks or 0) for c in self.cores.values())))
 
     def stats(self) -> dict[int, dict[str, object]]:
         """Per-robot facts of the run (codec-level invalid input is shared: counted once)."""

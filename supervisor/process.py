@@ -23,6 +23,7 @@ from rant.core.keys import Keys
 from rant.core.messages import Codec, Hello, Resync, Stop, SupervisorDone
 from rant.core.rng import stream
 from rant.net.lifecycle import WorldGoneError, begin_loop, run_dir, run_id
+from rant.net.livestats import live_stats
 from rant.net.radio import Counters, Radio, counted, write_stats
 from rant.net.reactor import serve
 from rant.net.roster import Roster
@@ -194,7 +195,9 @@ class SupervisorProcess:
 
     def run(self) -> None:
         """Join, then handle ticks until STOP."""
-        serve(self, lambda: self.phase == OVER)
+        serve(self, lambda: self.phase == OVER, live_stats(
+            self.cfg.clock.live_stats_s, self.run_dir, "supervisor",
+            {"supervisor": self.node}, lambda: self.tick))
 
 
 def stats(proc: SupervisorProcess) -> dict[str, object]:

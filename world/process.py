@@ -24,6 +24,7 @@ from rant.core.messages import Codec, Ready, SupervisorDone
 from rant.core.messages import WheelCmd as Cmd
 from rant.net.barrier import Barrier
 from rant.net.lifecycle import begin_loop, run_dir, run_id
+from rant.net.livestats import live_stats
 from rant.net.radio import Counters, write_stats
 from rant.net.reactor import serve
 from rant.net.roster import Roster
@@ -171,7 +172,9 @@ class WorldProcess:
 
     def run(self) -> str:
         """Join, then tick until a stop condition; returns the stop reason."""
-        serve(self, lambda: self.phase == OVER)
+        serve(self, lambda: self.phase == OVER, live_stats(
+            self.cfg.clock.live_stats_s, run_dir(self.cfg), "world", {"world": self.node},
+            lambda: self.ticker.tick))
         return self.stop_reason
 
     def announce_stop(self, reason: str) -> None:

@@ -65,6 +65,7 @@ class ClockSection:
     one_process_idle_s: float
     config_query_s: float
     join_notice_s: float
+    live_stats_s: float
 
 
 @dataclass(frozen=True)
@@ -549,6 +550,8 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
                 "join_notice_s"):
         if getattr(cfg.clock, key) <= 0:
             fail(f"clock.{key}", "must be positive")
+    if cfg.clock.live_stats_s < 0:
+        fail("clock.live_stats_s", "must not be negative (0 turns live statistics off)")
     for key in ("stop_grace_s", "kill_grace_s", "stop_linger_s"):
         if getattr(cfg.faults, key) < 0:
             fail(f"faults.{key}", "must not be negative")
@@ -613,6 +616,7 @@ PER_PROCESS_KEYS = frozenset({
     "clock.rejoin_hello_period_s", "clock.ready_repeat_s", "clock.progress_period_s",
     "clock.poll_s", "clock.world_poll_s", "clock.launcher_poll_s", "clock.progress_line_s",
     "clock.one_process_idle_s", "clock.config_query_s", "clock.join_notice_s",
+    "clock.live_stats_s",
     "faults.supervisor_restart_timeout_s", "faults.supervisor_restarts",
     "faults.reconnect_timeout_s", "faults.stop_grace_s", "faults.kill_grace_s",
     "faults.stop_linger_s",

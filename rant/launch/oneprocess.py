@@ -28,6 +28,7 @@ from agent.process import finish as finish_agents
 from rant.core.config import Config
 from rant.net.flags import add_common_args, load_or_exit, overrides_from_args
 from rant.net.lifecycle import WorldGoneError, install_signal_handlers, run_dir
+from rant.net.livestats import LiveStats, live_stats
 from rant.net.reactor import Reactor
 from rant.net.transport import Node, make_config
 from supervisor.checkpoint import Journal
@@ -55,11 +56,13 @@ def step_all(roles: Sequence[Reactor]) -> bool:
     return moved
 
 
-def drive(world: WorldProcess, roles: Sequence[Reactor], idle_s: float) -> str:
+def drive(world: WorldProcess, roles: Sequence[Reactor], idle_s: float,
+          live: LiveStats | None = None) -> str:
     """Step every role until the world's run is over; returns the stop reason.
 
     Within a tick every put is local and lands in its subscriber's channel at once, so the
     loop only sleeps (``idle_s``) while nothing can move: joining, or a remote peer.
+    ``live`` (``clock.live_stats_s``) gets a look after every pass.
     """
     while world.phase != OVER:
         moved = step_all(roles)
@@ -67,6 +70,8 @@ def drive(world: WorldProcess, roles: Sequence[Reactor], idle_s: float) -> str:
             role.idle(not moved)
         if not moved:
             time.sleep(min(idle_s, *(role.wait_s() for role in roles)))
+        if live is not None:
+            live.poll(time.monotonic())
     return world.stop_reason
 
 
@@ -89,7 +94,11 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
         hosts = [AgentHost(cfg, g, n, {r: minds[r] for r in g})
                  for g, n in zip(groups, nodes[2:], strict=True)]
         try:
-            reason = drive(world, [world, sup, *hosts], cfg.clock.one_process_idle_s)
+            live = live_stats(cfg.clock.live_stats_s, out, "mission", {
+                "world": world.node, "supervisor": sup.node,
+                **{f"agent-{g[0]}": h.node for g, h in zip(groups, hosts, strict=True)}},
+                lambda: world.ticker.tick)
+            reason = drive(world, [world, sup, *hosts], cfg.clock.one_process_idle_s, live)
             world.announce_stop(reason)
         except (KeyboardInterrupt, StartupError, SupervisorLostError, WorldGoneError,
                 TimeoutError) as exc:

@@ -9,9 +9,11 @@ its own; rant.launch.oneprocess steps several reactors from one thread instead.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Protocol
 
+from rant.net.livestats import LiveStats
 from rant.net.transport import Inbound, Node
 
 
@@ -26,9 +28,9 @@ class Reactor(Protocol):
     def wait_s(self) -> float: ...
 
 
-def serve(role: Reactor, finished: Callable[[], bool]) -> None:
+def serve(role: Reactor, finished: Callable[[], bool], live: LiveStats | None = None) -> None:
     """Block for samples, hand them to ``role``, move it on, run its timers, until
-    ``finished()``."""
+    ``finished()``; ``live`` (``clock.live_stats_s``) gets a look after every pass."""
     while not finished():
         item = role.node.next(role.wait_s())
         if item is not None:
@@ -38,3 +40,5 @@ def serve(role: Reactor, finished: Callable[[], bool]) -> None:
         while role.advance():
             pass
         role.idle(item is None)
+        if live is not None:
+            live.poll(time.monotonic())

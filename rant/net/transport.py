@@ -131,6 +131,7 @@ class Node:
         self.poll_step_s = poll_step_s
         self.inbox: queue.SimpleQueue[Inbound] = queue.SimpleQueue()
         self.max_backlog = 0  # deepest inbox seen: stays bounded when the loop keeps up
+        self.window_backlog = 0  # deepest since rant.net.livestats last read it (and reset)
         self._subs: list[Any] = []
         self._channels: list[tuple[str, Any, bool]] = []  # topic, subscriber, liveliness?
         self._pubs: dict[str, zenoh.Publisher] = {}
@@ -217,8 +218,10 @@ class Node:
         except queue.Empty:
             return None
         depth = self.inbox.qsize()
-        if depth > self.max_backlog:
-            self.max_backlog = depth  # samples waiting behind this one: the backlog
+        if depth > self.window_backlog:  # never above max_backlog: one compare when shallow
+            self.window_backlog = depth
+            if depth > self.max_backlog:
+                self.max_backlog = depth  # samples waiting behind this one: the backlog
         return item
 
     def drain(self) -> list[Inbound]:
@@ -233,8 +236,10 @@ class Node:
                 while (s := recv()) is not None:
                     out.append(Inbound(topic, str(s.key_expr), b"", s.kind != delete) if token
                                else Inbound(topic, str(s.key_expr), s.payload.to_bytes()))
-            if len(out) > self.max_backlog:
-                self.max_backlog = len(out)
+            if len(out) > self.window_backlog:
+                self.window_backlog = len(out)
+                if len(out) > self.max_backlog:
+                    self.max_backlog = len(out)
             return out
         get = self.inbox.get_nowait
         while True:
