@@ -9,6 +9,7 @@ implements the :class:`rant.core.contract.Mind` protocol.
 from __future__ import annotations
 
 import math
+from array import array
 from math import isfinite
 from pathlib import Path
 from typing import Union
@@ -82,7 +83,9 @@ class Brain(Mind):
         self.ir_max_value = cfg.world.sensors.ir_max_value
         self.samples_used = 0
         self.responses_late = 0
-        self.trajectory: list[tuple[int, float, float, float]] = []
+        # tick, x, y, theta of every telemetry tick, packed (32 bytes a row where a tuple of
+        # Python numbers took about 180): a long run keeps one every telemetry period.
+        self.trajectory = array("d")
         self.arcs = arc_index(layout_bearings(cfg.world.sensors), a.fsm.ir_front_arc_rad,
                               a.fsm.ir_side_arc_rad)
 
@@ -179,7 +182,7 @@ class Brain(Mind):
             self.next_sample_tick = tick + max(1, round(self.sample_period_s / self.dt))
         if pose is not None and tick % self.telemetry_every == 0:
             out.append(self._telemetry(tick, pose, cmd.mode))
-            self.trajectory.append((tick, pose.x, pose.y, pose.theta))
+            self.trajectory.extend((tick, pose.x, pose.y, pose.theta))
         self.wheels = self._wheels(cmd)
         return BrainOutput(self.wheels[0], self.wheels[1], out, cmd.mode)
 
@@ -195,6 +198,6 @@ class Brain(Mind):
         out_dir.mkdir(parents=True, exist_ok=True)
         forb = np.array([(d.x, d.y, d.r) for d in self.fsm.forbidden]).reshape(-1, 3)
         bull = np.array(self.fsm.bullseyes).reshape(-1, 2)
-        traj = np.array(self.trajectory, dtype=float).reshape(-1, 4)
+        traj = np.array(self.trajectory, dtype=float).reshape(-1, 4)  # a copy of the doubles
         self.belief.save(out_dir / f"belief_robot{self.robot}.npz", forbidden=forb,
                          bullseyes=bull, trajectory_est=traj)

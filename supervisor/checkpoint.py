@@ -121,7 +121,11 @@ def load_snapshot(path: Path) -> State:
 
 
 def _timeline(r: Reader) -> dict[str, Any]:
-    """The map snapshots so far (supervisor.timeline): ticks (K,) and K maps of each kind."""
+    """The map snapshots so far (supervisor.timeline): ticks (K,) and K maps of each kind,
+    or the ticks alone when the maps are in the run folder's file (supervisor.spill)."""
+    if "P" not in r.tree:
+        r.keys(("ticks",))
+        return {"ticks": r.array("ticks", "i", (None,))}
     r.keys(("ticks", "P", "V", "B", "C"))
     out: dict[str, Any] = {"ticks": r.array("ticks", "i", (None,))}
     for key, kind in (("P", "f"), ("V", "b"), ("B", "b"), ("C", "i")):

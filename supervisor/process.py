@@ -59,7 +59,12 @@ class SupervisorProcess:
         self.radio = Radio(cfg.active_weather.radio_loss,
                            stream(cfg.run.seed, "supervisor", 0, "radio"), self.counters)
         self.env, self.run_dir = env_state(cfg), run_dir(cfg)
-        self.timeline = MapTimeline(cfg, node, k)
+        # Telemetry and map snapshots go to files of the run folder as they come, so a long
+        # run's memory and checkpoints stay flat (supervisor.spill).
+        self.timeline = MapTimeline(cfg, node, k, spill=self.run_dir)
+        spill = getattr(judge, "spill_to", None)
+        if spill is not None:
+            spill(self.run_dir)
         self.phase, self.tick, self.ticks_done, self.judge_s = HELLO, 0, 0, 0.0
         self.stop: Stop | None = None
         self.world_alive = True

@@ -9,9 +9,7 @@ and every saved file is deterministic. It implements :class:`rant.core.contract.
 
 from __future__ import annotations
 
-import itertools
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +19,11 @@ from rant.core.config import Config
 from rant.core.contract import Judge
 from rant.core.coverage import coverage_mask
 from rant.core.messages import Block, Bullseye, SampleRequest, SampleResponse, StopAll, Telemetry
-from rant.core.plain import Reader, State
+from rant.core.plain import Reader, State, StateError
 from rant.core.rng import stream
 from supervisor.field import Field, build_field, gradient
 from supervisor.maps import SharedMaps
+from supervisor.spill import RecordLog
 
 MODES = ("EXPLORE", "BLOB", "RECOVER", "UNSTUCK", "IDLE")
 MODE_CODE = {name: k for k, name in enumerate(MODES)}
@@ -32,51 +31,89 @@ MODE_CODE = {name: k for k, name in enumerate(MODES)}
 Reply = SampleResponse | Block | StopAll
 
 
-@dataclass
-class _TelemetryLog:
-    """Columns of every TELEMETRY received, plus its raw particle subsample."""
+# One TELEMETRY as a record of the log (its particles go to a second log of floats).
+_ROW = np.dtype([("robot", "<i8"), ("tick", "<i8"), ("x", "<f8"), ("y", "<f8"),
+                 ("theta", "<f8"), ("mode", "<i8"), ("neff", "<f8"), ("count", "<i8")])
+_ROW_NAMES = ("robot", "tick", "x", "y", "theta", "mode", "neff", "count")
+TELEMETRY_LOG = "telemetry_log.bin"  # in the run folder: the rows, then the particles
+PARTICLES_LOG = "telemetry_particles.bin"
 
-    rows: list[tuple[int, int, float, float, float, int, float]] = field(default_factory=list)
-    particles: list[list[float]] = field(default_factory=list)
+
+class _TelemetryLog:
+    """Columns of every TELEMETRY received, plus its raw particle subsample.
+
+    Kept in two :class:`supervisor.spill.RecordLog` s: in files of the run folder once
+    :meth:`Referee.spill_to` is called (a checkpoint then keeps only their lengths), in
+    memory otherwise (a checkpoint carries the columns).
+    """
+
+    def __init__(self, spill: Path | None = None) -> None:
+        """``spill``: the run folder for the log files, or None to keep it in memory."""
+        self.spill = spill
+        self.rows = RecordLog(spill / TELEMETRY_LOG if spill else None, _ROW)
+        self.particles = RecordLog(spill / PARTICLES_LOG if spill else None, "<f8")
 
     def add(self, m: Telemetry) -> None:
         """Append one TELEMETRY message."""
-        self.rows.append((m.robot, m.tick, m.x, m.y, m.theta, MODE_CODE[m.mode], m.neff))
-        self.particles.append(list(m.particles))
+        self.rows.append(np.array([(m.robot, m.tick, m.x, m.y, m.theta, MODE_CODE[m.mode],
+                                    m.neff, len(m.particles))], dtype=_ROW))
+        self.particles.append(np.array(m.particles, dtype="<f8"))
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Each column of the rows, contiguous (robot, tick, x, y, theta, mode, neff)."""
+        rows = self.rows.array()
+        return {k: np.ascontiguousarray(rows[k]) for k in _ROW_NAMES}
 
     def particle_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Snapshots with particles as robot, tick (M,) and px, py (M, K), NaN-padded.
 
         TELEMETRY carries the particles flattened as x0, y0, x1, y1, ...
         """
-        keep = [k for k, p in enumerate(self.particles) if len(p) >= 2]
-        width = max((len(self.particles[k]) // 2 for k in keep), default=0)
+        cols, flat = self.columns(), self.particles.array()
+        counts = cols["count"]
+        starts = np.cumsum(counts) - counts
+        keep = np.flatnonzero(counts >= 2)
+        width = int((counts[keep] // 2).max()) if keep.size else 0
         px = np.full((len(keep), width), np.nan)
         py = np.full((len(keep), width), np.nan)
-        for row, k in enumerate(keep):
-            xy = np.asarray(self.particles[k][: 2 * (len(self.particles[k]) // 2)])
-            px[row, : xy.size // 2] = xy[0::2]
-            py[row, : xy.size // 2] = xy[1::2]
-        robot = np.array([self.rows[k][0] for k in keep], dtype=np.int64)
-        tick = np.array([self.rows[k][1] for k in keep], dtype=np.int64)
-        return robot, tick, px, py
+        for row, k in enumerate(keep.tolist()):
+            pairs = int(counts[k]) // 2
+            xy = flat[starts[k]:starts[k] + 2 * pairs]
+            px[row, :pairs] = xy[0::2]
+            py[row, :pairs] = xy[1::2]
+        return cols["robot"][keep], cols["tick"][keep], px, py
 
     def state(self) -> State:
-        """The log as columns plus the particles flattened with their counts."""
-        cols = list(zip(*self.rows, strict=True)) if self.rows else [()] * 7
-        return {"robot": np.array(cols[0], dtype=np.int64),
-                "tick": np.array(cols[1], dtype=np.int64),
-                "x": np.array(cols[2], dtype=float), "y": np.array(cols[3], dtype=float),
-                "theta": np.array(cols[4], dtype=float),
-                "mode": np.array(cols[5], dtype=np.int64),
-                "neff": np.array(cols[6], dtype=float),
-                "particles": np.fromiter(itertools.chain.from_iterable(self.particles), float,
-                                         sum(map(len, self.particles))),
-                "particle_counts": np.array([len(p) for p in self.particles], dtype=np.int64)}
+        """In files: how many rows and particle values they hold. In memory: the log as
+        columns plus the particles flattened with their counts."""
+        if self.spill is not None:
+            return {"rows": self.rows.count(), "particles": self.particles.count()}
+        c = self.columns()
+        return {"robot": c["robot"], "tick": c["tick"], "x": c["x"], "y": c["y"],
+                "theta": c["theta"], "mode": c["mode"], "neff": c["neff"],
+                "particles": self.particles.array().copy(), "particle_counts": c["count"]}
 
     @classmethod
-    def restore(cls, r: Reader) -> _TelemetryLog:
-        """The log of :meth:`state`, every column checked."""
+    def restore(cls, r: Reader, spill: Path | None = None) -> _TelemetryLog:
+        """The log of :meth:`state`, every column checked; with ``spill``, a state of
+        lengths cuts the files there back to them."""
+        log = cls(spill)
+        if "rows" in r.tree:
+            r.keys(("rows", "particles"))
+            if spill is None:
+                raise r.error("rows", "a checkpoint of a supervisor that logged to files "
+                                      "(its run folder) cannot be resumed in memory")
+            n_rows, n_values = r.integer("rows", 0), r.integer("particles", 0)
+            try:  # checked before the files are cut back
+                counts = log.rows.peek(n_rows)["count"]
+                log.particles.peek(n_values)
+            except StateError as exc:
+                raise r.error("rows", str(exc)) from None
+            if int(counts.sum()) != n_values:
+                raise r.error("particles", "differs from the sum of the rows' particle counts")
+            log.rows.truncate(n_rows)
+            log.particles.truncate(n_values)
+            return log
         r.keys(("robot", "tick", "x", "y", "theta", "mode", "neff", "particles",
                 "particle_counts"))
         n = r.array("robot", "i", (None,)).shape[0]
@@ -90,12 +127,12 @@ class _TelemetryLog:
             raise r.error("mode", f"mode codes are 0..{len(MODES) - 1}")
         if int(counts.sum()) != flat.shape[0]:
             raise r.error("particles", "length differs from the sum of particle_counts")
-        log = cls()
-        log.rows = list(zip(robot.tolist(), tick.tolist(), x.tolist(), y.tolist(),
-                            theta.tolist(), mode.tolist(), neff.tolist(), strict=True))
-        ends = np.cumsum(counts).tolist()
-        values = flat.tolist()
-        log.particles = [values[e - c:e] for e, c in zip(ends, counts.tolist(), strict=True)]
+        rows = np.zeros(n, dtype=_ROW)
+        for key, col in (("robot", robot), ("tick", tick), ("x", x), ("y", y),
+                         ("theta", theta), ("mode", mode), ("neff", neff), ("count", counts)):
+            rows[key] = col
+        log.rows.append(rows)
+        log.particles.append(np.asarray(flat, dtype="<f8"))
         return log
 
 
@@ -129,6 +166,13 @@ class Referee(Judge):
         self.counts = {"sample_requests": 0, "blocked_samples": 0, "bullseyes": 0,
                        "telemetry": 0}
         self._telemetry = _TelemetryLog()
+        self._spill: Path | None = None
+
+    def spill_to(self, run_dir: Path) -> None:
+        """Log TELEMETRY to files in ``run_dir`` instead of memory (the supervisor process
+        does: a long run's log would grow its memory without bound, supervisor.spill)."""
+        self._spill = Path(run_dir)
+        self._telemetry = _TelemetryLog(self._spill)
 
     @property
     def hotspots_found(self) -> int:
@@ -228,7 +272,7 @@ class Referee(Judge):
         stop_tick = r.optional_integer("stop_tick", 0)
         if (stop_tick is None) != (stop_reason == ""):
             raise r.error("stop_tick", "set exactly when stop_reason is")
-        telemetry = _TelemetryLog.restore(r.child("telemetry"))
+        telemetry = _TelemetryLog.restore(r.child("telemetry"), self._spill)
         # All checked: now take it.
         self.maps = maps
         self._noise.bit_generator.state = noise
@@ -319,14 +363,11 @@ class Referee(Judge):
                             blob_labels=f.blob_labels, P=mp.P, V=mp.V, B=mp.B, C=mp.C,
                             mask=coverage_mask(mp.V, f.blob_mask), blob_centers=f.centres_m,
                             extent=np.array([-h, h, -h, h]))
-        rows = self._telemetry.rows
-        cols = list(zip(*rows, strict=True)) if rows else [()] * 7
+        c = self._telemetry.columns()
         np.savez_compressed(
-            run_dir / "telemetry.npz",
-            robot=np.array(cols[0], dtype=np.int64), tick=np.array(cols[1], dtype=np.int64),
-            x=np.array(cols[2], dtype=float), y=np.array(cols[3], dtype=float),
-            theta=np.array(cols[4], dtype=float), mode=np.array(cols[5], dtype=np.int8),
-            neff=np.array(cols[6], dtype=float), mode_names=np.array(MODES))
+            run_dir / "telemetry.npz", robot=c["robot"], tick=c["tick"], x=c["x"], y=c["y"],
+            theta=c["theta"], mode=c["mode"].astype(np.int8), neff=c["neff"],
+            mode_names=np.array(MODES))
         robot, tick, px, py = self._telemetry.particle_arrays()
         np.savez_compressed(run_dir / "particles.npz", robot=robot, tick=tick, px=px, py=py)
         (run_dir / "hotspots.json").write_text(json.dumps(self.hotspots_record(), indent=2)

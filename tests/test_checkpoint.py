@@ -180,8 +180,11 @@ TAMPERED = [
      "judge.maps.C: expected signed integers"),
     ("a field of another seed", lambda t: _judge(t)["field"].update(
         R=np.asarray(_judge(t)["field"]["R"]) * 0.5), "differs from this run's field"),
+    # The supervisor logs telemetry to files (supervisor.spill): its checkpoint counts them.
     ("particles not adding up", lambda t: _judge(t)["telemetry"].update(
-        particles=np.zeros(3)), "particle_counts"),
+        particles=_judge(t)["telemetry"]["particles"] - 1), "sum of the rows' particle"),
+    ("more telemetry than logged", lambda t: _judge(t)["telemetry"].update(
+        rows=_judge(t)["telemetry"]["rows"] + 1), "judge.telemetry.rows: telemetry_log.bin"),
     ("stop tick without reason", lambda t: _judge(t).update(stop_tick=3, stop_reason=""),
      "judge.stop_tick"),
     ("claim of an undiscovered blob", lambda t: _judge(t).update(

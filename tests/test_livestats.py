@@ -68,7 +68,7 @@ def test_off_by_default_and_never_negative(tmp_path: Path) -> None:
     assert cfg.clock.live_stats_s == 0.0
     assert live_stats(cfg.clock.live_stats_s, tmp_path, "world", {}, lambda: 0) is None
     assert not (tmp_path / "live").exists()
-    with pytest.raises(ConfigError, match="clock.live_stats_s"):
+    with pytest.raises(ConfigError, match=r"clock\.live_stats_s"):
         load_config(overrides=["clock.live_stats_s=-1"])
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from array import array
+
 import numpy as np
 
 
@@ -11,7 +13,9 @@ class TickTiming:
     PHASES = ("sense", "publish", "barrier", "step")
 
     def __init__(self) -> None:
-        self.samples: dict[str, list[float]] = {p: [] for p in self.PHASES}
+        # Packed doubles, 8 bytes a value (a list of floats took 32): a long run keeps
+        # four a tick (docs/performance.md, "Long runs").
+        self.samples: dict[str, array[float]] = {p: array("d") for p in self.PHASES}
 
     def add(self, **phases: float) -> None:
         """Record one tick's phase durations (seconds)."""
