@@ -16,7 +16,8 @@ It is not a timing measurement: it runs on a shared machine without the heavy lo
 Usage: python benchmarks/soak.py [--deployments one-process,processes] [--robots 20]
        [--duration 3600] [--weather rain] [--seed 1] [--sample-s 5]
        [--json docs/performance/soak.json] [--png docs/performance/soak.png]
-       [--timeout-s 5400] [--plot JSON]
+       [--timeout-s 5400]
+       python benchmarks/soak.py --plot A.json,B.json --png FIG.png [--json MERGED.json]
 """
 
 from __future__ import annotations
@@ -212,6 +213,7 @@ def summarize(run: dict[str, Any]) -> dict[str, Any]:
         for name, depth in s["inbox"].items():
             inbox[role_of(name)] = max(inbox.get(role_of(name), 0), depth)
     return {"from_sim_s": first["sim_s"], "to_sim_s": last["sim_s"],
+            "reached_10pct": first["sim_s"] >= 0.1 * duration,
             "from_wall_s": first["wall_s"], "to_wall_s": last["wall_s"],
             "growth": growth, "roles": roles,
             "max_growth": max(g["growth"] for g in growth.values()),
@@ -269,20 +271,19 @@ def plot(doc: dict[str, Any], png: Path) -> Path:
                                              if role_of(k) == r))
                        for s in loop if any(role_of(k) == r for k in s["inbox"])]
                 bottom.plot([p[0] for p in pts], [p[1] for p in pts],
-                            color=colors.get(r, "0.3"), lw=0.9, label=r,
-                            drawstyle="steps-post")
+                            color=colors.get(r, "0.3"), lw=0.9, drawstyle="steps-post")
             summ = run["summary"]
             for ax in (top, bottom):
                 ax.axvline(run["duration_s"] * 0.1 / 60, color="0.6", ls=":", lw=0.8)
+            growth = (f"RSS growth 10 % → end: at most {100 * summ['max_growth']:+.1f} %"
+                      if summ.get("reached_10pct") else "stopped before 10 % of the run")
             top.set_title(f"{run['deployment']}, {run['robots']} robots, {run['weather']}\n"
-                          f"RSS growth 10 % → end: at most "
-                          f"{100 * summ.get('max_growth', float('nan')):+.1f} %")
+                          f"{growth}")
             top.set_ylabel("RSS (MiB)")
             top.set_ylim(bottom=0)
             bottom.set_ylabel("deepest inbox since\nlast sample (samples)")
             bottom.set_xlabel("simulated time (min)")
-            top.legend(loc="lower right", frameon=False, ncol=3)
-            bottom.legend(loc="upper right", frameon=False, ncol=2)
+            top.legend(loc="lower right", frameon=False, ncol=3)  # the colours of both rows
             bottom.set_ylim(bottom=0)
         return fig
 
@@ -306,11 +307,20 @@ def main() -> None:
     p.add_argument("--runs", default=None, help="folder for the run folders (default: temp)")
     p.add_argument("--json", default=None)
     p.add_argument("--png", default=None)
-    p.add_argument("--plot", default=None, help="redraw --png from this JSON and exit")
+    p.add_argument("--plot", default=None,
+                   help="redraw --png from these JSON files (comma-separated: their runs side "
+                        "by side; with --json, also write them merged) and exit")
     a = p.parse_args()
     if a.plot:
-        print(plot(json.loads(Path(a.plot).read_text()), Path(a.png or
-                                                              Path(a.plot).with_suffix(".png"))))
+        docs = [json.loads(Path(f).read_text()) for f in a.plot.split(",") if f]
+        doc = {**docs[0], "runs": [r for d in docs for r in d["runs"]
+                                   if "error" not in r["summary"]]}  # not started
+        if len(docs) > 1:
+            doc["sittings"] = [{k: d[k] for k in ("date", "machine", "load_avg_start")}
+                               for d in docs]
+        if a.json:
+            Path(a.json).write_text(json.dumps(doc, separators=(",", ":")) + "\n")
+        print(plot(doc, Path(a.png or Path(a.plot.split(",")[0]).with_suffix(".png"))))
         return
     runs_dir = Path(a.runs or tempfile.mkdtemp(prefix="rant-soak-"))
     runs_dir.mkdir(parents=True, exist_ok=True)
