@@ -2,9 +2,10 @@
 telemetry and map snapshots do not grow the supervisor's memory.
 
 Before, the supervisor kept every TELEMETRY (with its particles) and every map snapshot as
-Python objects and put all of them into each checkpoint: about 130 MB more RSS per
-simulated hour at 20 robots, and a checkpoint every 5 simulated seconds that grew with the
-run (``docs/performance.md``, "Long runs"). A :class:`RecordLog` writes each record to its
+Python objects and put all of them into each checkpoint: its RSS grew by about 0.15 MiB
+a simulated second at 20 robots in rain (109 -> 191 MiB from 369 s to 906 s), and a
+checkpoint every 5 simulated seconds grew with the run (``docs/performance.md``, "Long
+runs"). A :class:`RecordLog` writes each record to its
 file as it comes (buffered); a checkpoint keeps only how many records there were, and a
 resumed supervisor cuts the file back to that count before it replays the journal, which
 appends the rest again through the same code. Without a path (tests, the compute floor)
