@@ -241,6 +241,24 @@ def print_summary(run: dict[str, Any]) -> None:
           f"runtime.json max_inbox_backlog {run['max_inbox_backlog']}", flush=True)
 
 
+def markdown(doc: dict[str, Any]) -> str:
+    """The summaries as a markdown table: one row per deployment and role."""
+    lines = ["| deployment | simulated s (wall s) | role | processes | RSS MiB at 10 % -> end "
+             "(worst) | growth, worst process | deepest inbox |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for run in doc["runs"]:
+        s = run["summary"]
+        inbox = s["max_inbox_per_role"]
+        for role, r in sorted(s["roles"].items()):
+            lines.append(
+                f"| {run['deployment']} | {s['from_sim_s']:.0f}-{s['to_sim_s']:.0f} of "
+                f"{run['sim_time_s']:.0f} ({run['wall_s']:.0f}) | {role} | {r['processes']} | "
+                f"{r['rss_10_mib']:.1f} -> {r['rss_end_mib']:.1f} | "
+                f"{100 * r['max_growth']:+.2f} % ({r['worst']}) | "
+                f"{inbox.get(role, '-') if role != 'mission' else max(inbox.values())} |")
+    return "\n".join(lines)
+
+
 def plot(doc: dict[str, Any], png: Path) -> Path:
     """RSS (top) and inbox depth (bottom) over simulated time, one column per deployment."""
     from rant.analysis import style
@@ -320,6 +338,7 @@ def main() -> None:
                                for d in docs]
         if a.json:
             Path(a.json).write_text(json.dumps(doc, separators=(",", ":")) + "\n")
+        print(markdown(doc))
         print(plot(doc, Path(a.png or Path(a.plot.split(",")[0]).with_suffix(".png"))))
         return
     runs_dir = Path(a.runs or tempfile.mkdtemp(prefix="rant-soak-"))
