@@ -250,12 +250,17 @@ def markdown(doc: dict[str, Any]) -> str:
         s = run["summary"]
         inbox = s["max_inbox_per_role"]
         for role, r in sorted(s["roles"].items()):
+            deepest = (max(inbox.values()) if role == "mission" else inbox.get(role, "-"))
+            if not s["reached_10pct"]:
+                lines.append(f"| {run['deployment']} | stopped at {run['sim_time_s']:.0f} "
+                             f"({run['wall_s']:.0f}) | {role} | {r['processes']} | "
+                             f"{r['rss_10_mib']:.1f} at the end | - (before 10 %) | {deepest} |")
+                continue
             lines.append(
                 f"| {run['deployment']} | {s['from_sim_s']:.0f}-{s['to_sim_s']:.0f} of "
                 f"{run['sim_time_s']:.0f} ({run['wall_s']:.0f}) | {role} | {r['processes']} | "
                 f"{r['rss_10_mib']:.1f} -> {r['rss_end_mib']:.1f} | "
-                f"{100 * r['max_growth']:+.2f} % ({r['worst']}) | "
-                f"{inbox.get(role, '-') if role != 'mission' else max(inbox.values())} |")
+                f"{100 * r['max_growth']:+.2f} % ({r['worst']}) | {deepest} |")
     return "\n".join(lines)
 
 
@@ -331,6 +336,9 @@ def main() -> None:
     a = p.parse_args()
     if a.plot:
         docs = [json.loads(Path(f).read_text()) for f in a.plot.split(",") if f]
+        for d in docs:
+            for r in d["runs"]:
+                r["summary"] = summarize(r)  # as this version reckons it
         doc = {**docs[0], "runs": [r for d in docs for r in d["runs"]
                                    if "error" not in r["summary"]]}  # not started
         if len(docs) > 1:
