@@ -339,6 +339,8 @@ def main() -> None:
         for d in docs:
             for r in d["runs"]:
                 r["summary"] = summarize(r)  # as this version reckons it
+                # A run killed before its world wrote its stats: as far as the samples saw.
+                r["sim_time_s"] = r["sim_time_s"] or max(x["sim_s"] for x in r["samples"])
         doc = {**docs[0], "runs": [r for d in docs for r in d["runs"]
                                    if "error" not in r["summary"]]}  # not started
         if len(docs) > 1:
