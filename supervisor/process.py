@@ -23,6 +23,7 @@ from rant.core.keys import Keys
 from rant.core.messages import Codec, Hello, Resync, Stop, SupervisorDone
 from rant.core.rng import stream
 from rant.net.lifecycle import WorldGoneError, begin_loop, run_dir, run_id, sealed_since
+from rant.net.livestats import live_stats
 from rant.net.radio import Counters, Radio, counted, write_stats
 from rant.net.reactor import serve
 from rant.net.roster import Roster
@@ -65,7 +66,12 @@ class SupervisorProcess:
         self.radio = Radio(cfg.active_weather.radio_loss,
                            stream(cfg.run.seed, "supervisor", 0, "radio"), self.counters)
         self.env, self.run_dir = env_state(cfg), run_dir(cfg)
-        self.timeline = MapTimeline(cfg, node, k)
+        # Telemetry and map snapshots go to files of the run folder as they come, so a long
+        # run's memory and checkpoints stay flat (supervisor.spill).
+        self.timeline = MapTimeline(cfg, node, k, spill=self.run_dir)
+        spill = getattr(judge, "spill_to", None)
+        if spill is not None:
+            spill(self.run_dir)
         self.phase, self.tick, self.ticks_done, self.judge_s = HELLO, 0, 0, 0.0
         self.stop: Stop | None = None
         self.world_alive = True
@@ -218,7 +224,9 @@ class SupervisorProcess:
 
     def run(self) -> None:
         """Join, then handle ticks until STOP."""
-        serve(self, lambda: self.phase == OVER)
+        serve(self, lambda: self.phase == OVER, live_stats(
+            self.cfg.clock.live_stats_s, self.run_dir, "supervisor",
+            {"supervisor": self.node}, lambda: self.tick))
 
 
 def stats(proc: SupervisorProcess) -> dict[str, object]:
