@@ -199,10 +199,10 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     sim = (sim_factory or default_sim)(cfg)
     with Node(make_config(cfg.transport, listen, connect, "world",
                           cfg.faults.stall_timeout_s)) as node:
-        proc = WorldProcess(cfg, node, sim)
-        proc.ticker.truth.open_journal(out, cfg.run.robots)
-        code = 0
+        proc = WorldProcess(cfg, node, sim)  # its liveliness token is out from here on:
+        code = 0                             # a signal from now lands in the try below
         try:
+            proc.ticker.truth.open_journal(out, cfg.run.robots)
             proc.announce_stop(proc.run())
         except (KeyboardInterrupt, StartupError, SupervisorLostError) as exc:
             code = {KeyboardInterrupt: 130, StartupError: 3}.get(type(exc), 4)
