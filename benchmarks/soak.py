@@ -146,7 +146,10 @@ def soak(deployment: str, robots: int, duration: float, weather: str, seed: int,
         run / "results.json").exists() else {}
     runtime = json.loads((run / "runtime.json").read_text()) if (
         run / "runtime.json").exists() else {}
-    out = {"deployment": deployment, "command": " ".join(cmd[1:]), "robots": robots,
+    # The command as kept: the run folder named relative to the soak's --runs folder
+    # (RUNS/<deployment>), never this machine's absolute path.
+    kept = [f"RUNS/{run.name}" if c == str(run) else c for c in cmd[1:]]
+    out = {"deployment": deployment, "command": " ".join(kept), "robots": robots,
            "duration_s": duration, "weather": weather, "seed": seed,
            "exit_code": launcher.returncode, "wall_s": round(time.monotonic() - t0, 1),
            "stop_reason": results.get("stop_reason"), "sim_time_s": results.get("sim_time_s"),
