@@ -179,6 +179,15 @@ def _centre_label(estimates: Sequence[object]) -> str:
     return "estimate" if estimates and all(e is not None for e in estimates) else "cloud mean"
 
 
+def _square(ax: Axes, half: float) -> None:
+    """Equal axes from -half to half with ticks at both ends and 0 (a cloud about a pose)."""
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    ax.set_aspect("equal")
+    ax.set_xticks([-half, 0.0, half])
+    ax.set_yticks([-half, 0.0, half])
+
+
 def _cm(v: float) -> str:
     """A distance in cm, short: '1.0', '45.1', '163'."""
     return f"{v:.1f}" if v < 100 else f"{v:.0f}"
@@ -194,11 +203,7 @@ def _zoom_panel(ax: Axes, cloud: tuple[np.ndarray, np.ndarray, float, float], tr
     ax.scatter(dx, dy, s=6, color=style.robot_color(robot), alpha=0.75, linewidths=0,
                zorder=3)
     ax.plot(mx, my, "o", mfc="none", mec=style.TRUTH_COLOR, ms=6, mew=0.9, zorder=4)
-    ax.set_xlim(-half, half)
-    ax.set_ylim(-half, half)
-    ax.set_aspect("equal")
-    ax.set_xticks([-half, 0.0, half])
-    ax.set_yticks([-half, 0.0, half])
+    _square(ax, half)
     ax.set_xlabel("Δx (cm)")
     ax.set_ylabel("Δy (cm)")
     err = f": {_cm(float(np.hypot(mx, my)))} cm off" if truth else ""
@@ -327,11 +332,7 @@ def build_cloud_comparison(panels: Sequence[tuple[str, RunData, int]]) -> Figure
                        zorder=3)
             ax.plot(mx, my, "o", mfc="none", mec=style.robot_color(r), ms=6, mew=1.0,
                     zorder=4)
-        ax.set_xlim(-half, half)
-        ax.set_ylim(-half, half)
-        ax.set_aspect("equal")
-        ax.set_xticks([-half, 0.0, half])
-        ax.set_yticks([-half, 0.0, half])
+        _square(ax, half)
         ax.set_xlabel("Δx from true pose (cm)")
         ax.set_ylabel("Δy from true pose (cm)")
         ests += mine
