@@ -30,7 +30,6 @@ process's message digest (the outputs differ in wall-clock stats between runs).
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import logging
 import math
@@ -53,6 +52,7 @@ from rant.core.messages import (
     OutputsQuery,
     encode,
 )
+from rant.net.runconfig import PolledQueryable, answer_query
 
 log = logging.getLogger("rant.outputs")
 
@@ -214,9 +214,7 @@ class Collector:
         self.robots = robots
         self.out = out
         self.max_bytes = max_bytes
-        self.queryable: zenoh.Queryable[zenoh.handlers.Handler[zenoh.Query]] | None = (
-            session.declare_queryable(keys.outputs("*"),
-                                      zenoh.handlers.FifoChannel(CHANNEL_SIZE)))
+        self.queryable = PolledQueryable(session, keys.outputs("*"), CHANNEL_SIZE)
         self.settled: dict[int, dict[str, object]] = {}
         self.settled_at: dict[int, float] = {}  # robot -> time.monotonic() it was settled
         self.transfers: dict[int, _Transfer] = {}
@@ -225,24 +223,18 @@ class Collector:
 
     def serve(self) -> int:
         """Answer the queries waiting now (never blocks); how many were handled."""
-        n = 0
-        if self.queryable is None:
-            return 0
-        while (query := self.queryable.try_recv()) is not None:
-            n += 1
-            key = str(query.key_expr)
-            answer = self._handle(key, query.payload.to_bytes() if query.payload else b"")
-            if answer is not None:
-                with contextlib.suppress(zenoh.ZError):
-                    query.reply(key, encode(answer))
-        return n
+        return self.queryable.drain(self._reply_to)
 
     def close(self) -> None:
         """Undeclare the queryable (idempotent)."""
-        if self.queryable is not None:
-            with contextlib.suppress(zenoh.ZError):
-                self.queryable.undeclare()
-            self.queryable = None
+        self.queryable.close()
+
+    def _reply_to(self, query: zenoh.Query) -> None:
+        """Handle one query and answer it (no answer for one that gets none)."""
+        key = str(query.key_expr)
+        answer = self._handle(key, query.payload.to_bytes() if query.payload else b"")
+        if answer is not None:
+            answer_query(query, key, encode(answer))
 
     def _handle(self, key: str, payload: bytes) -> OutputsAnswer | None:
         robot = self.keys.robot_of(key)

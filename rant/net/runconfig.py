@@ -13,7 +13,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TextIO
 
 import msgspec
@@ -34,6 +34,36 @@ class SeveralRunsError(RuntimeError):
     """More than one run answered and no ``--run-id`` says which."""
 
 
+class PolledQueryable:
+    """A queryable on ``key`` whose queries wait in a FIFO channel until :meth:`drain`: the
+    owner answers them from its own loop (never blocks), with no Zenoh callback thread."""
+
+    def __init__(self, session: zenoh.Session, key: str, size: int = CHANNEL_SIZE) -> None:
+        self._q: zenoh.Queryable[zenoh.handlers.Handler[zenoh.Query]] | None = (
+            session.declare_queryable(key, zenoh.handlers.FifoChannel(size)))
+
+    def drain(self, answer: Callable[[zenoh.Query], None]) -> int:
+        """Hand every query waiting now to ``answer``; how many there were."""
+        n = 0
+        while self._q is not None and (query := self._q.try_recv()) is not None:
+            n += 1
+            answer(query)
+        return n
+
+    def close(self) -> None:
+        """Undeclare the queryable (idempotent)."""
+        if self._q is not None:
+            with contextlib.suppress(zenoh.ZError):
+                self._q.undeclare()
+            self._q = None
+
+
+def answer_query(query: zenoh.Query, key: str, payload: bytes) -> None:
+    """Answer ``query``; a querier gone meanwhile is not an error."""
+    with contextlib.suppress(zenoh.ZError):
+        query.reply(key, payload)
+
+
 class ConfigServer:
     """The world's queryable: answers every query on its run's config key."""
 
@@ -41,28 +71,18 @@ class ConfigServer:
         self.key = keys.config()
         self.payload = encode(RunConfig(run_id=run_id, toml=cfg.to_toml(),
                                         config=config_digest(cfg)))
-        self.queryable: zenoh.Queryable[zenoh.handlers.Handler[zenoh.Query]] | None = (
-            session.declare_queryable(self.key, zenoh.handlers.FifoChannel(CHANNEL_SIZE)))
+        self.queryable = PolledQueryable(session, self.key)
         self.served = 0
 
     def serve(self) -> int:
         """Answer the queries waiting now (never blocks); how many were answered."""
-        n = 0
-        if self.queryable is None:
-            return 0
-        while (query := self.queryable.try_recv()) is not None:
-            with contextlib.suppress(zenoh.ZError):
-                query.reply(self.key, self.payload)
-            n += 1
+        n = self.queryable.drain(lambda q: answer_query(q, self.key, self.payload))
         self.served += n
         return n
 
     def close(self) -> None:
         """Undeclare the queryable (idempotent)."""
-        if self.queryable is not None:
-            with contextlib.suppress(zenoh.ZError):
-                self.queryable.undeclare()
-            self.queryable = None
+        self.queryable.close()
 
 
 _decoder = msgspec.msgpack.Decoder(RunConfig)
