@@ -16,6 +16,9 @@ def systematic_positions(n: int, u: float) -> NDArray[np.float64]:
     return (u + np.arange(n, dtype=np.float64)) / n
 
 
+_BELOW_ONE = float(np.nextafter(1.0, 0.0))  # the largest float below 1
+
+
 def systematic_indices(weights: NDArray[np.float64], u: float) -> NDArray[np.intp]:
     """Indices chosen by systematic resampling of ``weights`` for the offset ``u`` in [0, 1).
 
@@ -29,7 +32,10 @@ def systematic_indices(weights: NDArray[np.float64], u: float) -> NDArray[np.int
         raise ValueError("weights must be finite, non-negative and not all zero")
     cumulative /= total
     cumulative[-1] = 1.0  # round-off must never leave a position above the last bin
-    idx = np.searchsorted(cumulative, systematic_positions(n, u), side="right")
+    # (n - 1 + u) / n rounds to 1.0 for u within an ulp of 1: kept below 1 so it falls in
+    # the last bin of positive weight, never past the end (Hypothesis found w = [1, 0]).
+    positions = np.minimum(systematic_positions(n, u), _BELOW_ONE)
+    idx = np.searchsorted(cumulative, positions, side="right")
     return np.minimum(idx, n - 1)
 
 
