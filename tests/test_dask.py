@@ -22,6 +22,7 @@ from rant.experiments import SubprocessExecutor, grid, run_experiment, run_specs
 from rant.experiments.cluster import DaskExecutor  # noqa: E402
 
 TESTS = Path(__file__).parent
+HANG_TIMEOUT_S = 10.0  # s (wall) ; the runner's timeout where a fake run hangs (seed 4)
 SAME = ("status", "condition", "seed", "metrics.f1", "hotspots_found", "robots")
 
 
@@ -50,11 +51,14 @@ def _records(records: list[dict[str, Any]]) -> list[tuple[Any, ...]]:
 
 def test_cluster_records_match_the_local_runner(client: Any, tmp_path: Path) -> None:
     specs = grid("coordination", [1, 2, 3, 4])[:4]
-    ex = DaskExecutor(client=client, run_fn="fake_missions:run", timeout_s=4.0)
+    # Seed 4 hangs until this timeout; the others must finish well inside it, start-up of a
+    # fresh interpreter included, also on a loaded machine (4 s was not: two failed there).
+    ex = DaskExecutor(client=client, run_fn="fake_missions:run", timeout_s=HANG_TIMEOUT_S)
     assert ex.slots() == 2
     remote = run_specs(specs, tmp_path / "dask", ex, jobs=4, progress=None)
     local = run_specs(specs, tmp_path / "local",
-                      SubprocessExecutor(run_fn="fake_missions:run", timeout_s=4.0), jobs=2,
+                      SubprocessExecutor(run_fn="fake_missions:run", timeout_s=HANG_TIMEOUT_S),
+                      jobs=2,
                       progress=None)
     assert _records(remote) == _records(local)
     by_seed = {r["seed"]: r for r in remote}
@@ -82,7 +86,7 @@ def test_a_lost_worker_means_a_retried_run(client: Any, tmp_path: Path) -> None:
 
 
 def test_retry_failed_on_the_cluster_keeps_the_ok_runs(client: Any, tmp_path: Path) -> None:
-    ex = DaskExecutor(client=client, run_fn="fake_missions:run", timeout_s=4.0)
+    ex = DaskExecutor(client=client, run_fn="fake_missions:run", timeout_s=60.0)  # none hangs
     first, _ = run_experiment("coordination", [1, 2], tmp_path, 2, execute=ex, progress=None,
                               plots=False)
     assert [r["status"] for r in first] == ["ok", "failed", "ok", "failed"]
