@@ -79,10 +79,23 @@ def _coordination_fake(spec: RunSpec, run_dir: Path) -> dict[str, Any]:
     return res
 
 
+@pytest.fixture
+def run_figure_calls(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The run folders the report asked to draw, without drawing them: a run's figures cost
+    about 13 s of CPU each (tests/test_figures.py draws them), the report's own figures stay."""
+    from rant.analysis import figures
+
+    calls: list[str] = []
+    monkeypatch.setattr(figures, "make_run_figures",
+                        lambda run_dir, out_dir=None: calls.append(str(run_dir)) or [])
+    return calls
+
+
 SEEDS8 = list(range(1, 9))  # 7 complete pairs: enough for p < 0.05 / 3 in a rank test
 
 
-def test_runner_records_failure_progress_csv_and_report(tmp_path: Path) -> None:
+def test_runner_records_failure_progress_csv_and_report(tmp_path: Path,
+                                                        run_figure_calls: list[str]) -> None:
     err = io.StringIO()
     records, report = run_experiment("coordination", SEEDS8, tmp_path, jobs=2,
                                      execute=_coordination_fake, progress=err)
@@ -105,6 +118,7 @@ def test_runner_records_failure_progress_csv_and_report(tmp_path: Path) -> None:
     assert (figs / "visits_by_condition.png").exists()
     assert (figs / "masks_by_condition.png").exists()
     assert (figs / "redundancy.png").exists()
+    assert [Path(d).name for d in run_figure_calls] == ["on-s001", "off-s001"]  # one a condition
 
 
 def test_report_rebuilds_from_csv(tmp_path: Path) -> None:
@@ -259,7 +273,7 @@ def test_cli_sweep_flags_exit_2(tmp_path: Path) -> None:
 
 
 def test_sweep_2x2_gives_4_recorded_runs_with_timelines(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, run_figure_calls: list[str]) -> None:
     """A 2 x 2 grid through the subprocess runner: 4 runs, report, at-time tables, curves;
     the report rebuilds from runs.csv and timelines.csv once the run folders are gone."""
     import shutil
@@ -284,6 +298,7 @@ def test_sweep_2x2_gives_4_recorded_runs_with_timelines(
     assert "A sweep is descriptive" in text
     assert (tmp_path / "figures" / "timeline_world_coverage.png").exists()
     assert (tmp_path / "timelines.csv").exists()
+    assert len(run_figure_calls) == 4  # one run of each of the 4 cells
     at_table = text.split("### At 1 s")[1].split("\n\n")[0]
 
     shutil.rmtree(tmp_path / "runs")

@@ -28,10 +28,12 @@ def _run(out: Path, *extra: str) -> dict:
 
 
 def test_clear_seeds_1_to_3_find_hotspots_and_cover_blobs(tmp_path: Path) -> None:
+    # The mission's science, not its transport: one-process (the same results as the process
+    # deployments, tests/test_oneprocess.py) at about a third of their CPU.
     recalls = []
     for seed in (1, 2, 3):
         res = _run(tmp_path / f"s{seed}", f"run.seed={seed}", 'run.weather="clear"',
-                   "run.duration_s=600.0")
+                   "run.duration_s=600.0", 'run.deployment="one-process"')
         assert res["hotspots_found"] >= 3, (seed, res["hotspots_found"])
         recalls.append(res["metrics"]["blob_recall"])
     assert sum(recalls) / len(recalls) > 0.3, recalls
