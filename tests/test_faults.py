@@ -27,6 +27,11 @@ def _start_agent(run: Path, robot: int, observer: str) -> subprocess.Popen[bytes
 
 
 def test_killed_agent_restarts_and_rejoins(tmp_path: Path) -> None:
+    # Seen failing once (2026-12-17, 1 of 5 full suites, load ~10: the suite beside two
+    # experiment jobs): the restarted agent's token reached the observer, but it heard
+    # neither the world's nor the supervisor's HELLO until its 60 s start-up timeout, so
+    # its links to those two listeners never carried traffic; the run ended without it.
+    # Not reproduced on a quiet machine; not yet explained.
     with observed_launch(tmp_path, "rejoin1", 3, "--duration", "60") as (obs, proc):
         obs.wait_tick(150, timeout=60)
         os.kill(pids(tmp_path)["agent-1"], signal.SIGKILL)
