@@ -27,18 +27,23 @@ def _start_agent(run: Path, robot: int, observer: str) -> subprocess.Popen[bytes
 
 
 def test_killed_agent_restarts_and_rejoins(tmp_path: Path) -> None:
-    # Seen failing once (2026-12-17, 1 of 5 full suites, load ~10: the suite beside two
-    # experiment jobs): the restarted agent's token reached the observer, but it heard
-    # neither the world's nor the supervisor's HELLO until its 60 s start-up timeout, so
-    # its links to those two listeners never carried traffic; the run ended without it.
-    # Not reproduced on a quiet machine; not yet explained.
+    # The world is held (SIGSTOP, within the stall timeout) while the new agent starts: on a
+    # loaded machine an interpreter's start-up took longer than the rest of the 60 s run,
+    # which then ended before the agent could join (twice in 2026-12-17's runs beside
+    # experiment jobs: once the agent came up after the world had gone and waited out its
+    # start-up timeout, once it came up to hear the STOP). Held, the run cannot end first.
     with observed_launch(tmp_path, "rejoin1", 3, "--duration", "60") as (obs, proc):
         obs.wait_tick(150, timeout=60)
+        world = pids(tmp_path)["world"]
         os.kill(pids(tmp_path)["agent-1"], signal.SIGKILL)
         obs.wait_alive("agent/1", False, timeout=30)
         killed_at = obs.tick
-        again = _start_agent(tmp_path, 1, obs.endpoint)
-        obs.wait_alive("agent/1", True, timeout=60)
+        os.kill(world, signal.SIGSTOP)
+        try:
+            again = _start_agent(tmp_path, 1, obs.endpoint)
+            obs.wait_alive("agent/1", True, timeout=60)
+        finally:
+            os.kill(world, signal.SIGCONT)
         assert finish(proc, timeout=120) == 0
         assert again.wait(timeout=30) == 0
     res = results(tmp_path)
