@@ -52,7 +52,7 @@ from rant.core.messages import (
     OutputsQuery,
     encode,
 )
-from rant.net.runconfig import PolledQueryable, answer_query
+from rant.net.transport import PolledQueryable, answer_query
 
 log = logging.getLogger("rant.outputs")
 

@@ -10,10 +10,9 @@ given ``--run-id``, else ``rant/*/config``, and refuses to guess when several ru
 
 from __future__ import annotations
 
-import contextlib
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import TextIO
 
 import msgspec
@@ -22,6 +21,7 @@ import zenoh
 from rant.core.config import Config, config_digest
 from rant.core.keys import CONFIG_ANY, Keys, run_of_config_key
 from rant.core.messages import RunConfig, encode
+from rant.net.transport import PolledQueryable, answer_query
 
 CHANNEL_SIZE = 256  # queries waiting for the world's next idle (agents join a few at a time)
 
@@ -34,36 +34,6 @@ class SeveralRunsError(RuntimeError):
     """More than one run answered and no ``--run-id`` says which."""
 
 
-class PolledQueryable:
-    """A queryable on ``key`` whose queries wait in a FIFO channel until :meth:`drain`: the
-    owner answers them from its own loop (never blocks), with no Zenoh callback thread."""
-
-    def __init__(self, session: zenoh.Session, key: str, size: int = CHANNEL_SIZE) -> None:
-        self._q: zenoh.Queryable[zenoh.handlers.Handler[zenoh.Query]] | None = (
-            session.declare_queryable(key, zenoh.handlers.FifoChannel(size)))
-
-    def drain(self, answer: Callable[[zenoh.Query], None]) -> int:
-        """Hand every query waiting now to ``answer``; how many there were."""
-        n = 0
-        while self._q is not None and (query := self._q.try_recv()) is not None:
-            n += 1
-            answer(query)
-        return n
-
-    def close(self) -> None:
-        """Undeclare the queryable (idempotent)."""
-        if self._q is not None:
-            with contextlib.suppress(zenoh.ZError):
-                self._q.undeclare()
-            self._q = None
-
-
-def answer_query(query: zenoh.Query, key: str, payload: bytes) -> None:
-    """Answer ``query``; a querier gone meanwhile is not an error."""
-    with contextlib.suppress(zenoh.ZError):
-        query.reply(key, payload)
-
-
 class ConfigServer:
     """The world's queryable: answers every query on its run's config key."""
 
@@ -71,7 +41,7 @@ class ConfigServer:
         self.key = keys.config()
         self.payload = encode(RunConfig(run_id=run_id, toml=cfg.to_toml(),
                                         config=config_digest(cfg)))
-        self.queryable = PolledQueryable(session, self.key)
+        self.queryable = PolledQueryable(session, self.key, CHANNEL_SIZE)
         self.served = 0
 
     def serve(self) -> int:

@@ -14,7 +14,7 @@ import math
 import queue
 import socket
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import zenoh
@@ -101,6 +101,37 @@ def make_config(transport: TransportSection, listen: Sequence[str] = (),
              "period_max_ms": transport.connect_retry_max_ms,
              "period_increase_factor": transport.connect_retry_factor}))
     return conf
+
+
+class PolledQueryable:
+    """A queryable on ``key`` whose queries wait in a FIFO channel of ``size`` until
+    :meth:`drain`: the owner answers them from its own loop (never blocks), with no Zenoh
+    callback thread (a callback queryable would hold a non-daemon thread)."""
+
+    def __init__(self, session: zenoh.Session, key: str, size: int) -> None:
+        self._q: zenoh.Queryable[zenoh.handlers.Handler[zenoh.Query]] | None = (
+            session.declare_queryable(key, zenoh.handlers.FifoChannel(size)))
+
+    def drain(self, answer: Callable[[zenoh.Query], None]) -> int:
+        """Hand every query waiting now to ``answer``; how many there were."""
+        n = 0
+        while self._q is not None and (query := self._q.try_recv()) is not None:
+            n += 1
+            answer(query)
+        return n
+
+    def close(self) -> None:
+        """Undeclare the queryable (idempotent)."""
+        if self._q is not None:
+            with contextlib.suppress(zenoh.ZError):
+                self._q.undeclare()
+            self._q = None
+
+
+def answer_query(query: zenoh.Query, key: str, payload: bytes) -> None:
+    """Answer ``query``; a querier gone meanwhile is not an error."""
+    with contextlib.suppress(zenoh.ZError):
+        query.reply(key, payload)
 
 
 class Node:
