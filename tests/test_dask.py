@@ -58,8 +58,7 @@ def test_cluster_records_match_the_local_runner(client: Any, tmp_path: Path) -> 
     remote = run_specs(specs, tmp_path / "dask", ex, jobs=4, progress=None)
     local = run_specs(specs, tmp_path / "local",
                       SubprocessExecutor(run_fn="fake_missions:run", timeout_s=HANG_TIMEOUT_S),
-                      jobs=2,
-                      progress=None)
+                      jobs=2, progress=None)
     assert _records(remote) == _records(local)
     by_seed = {r["seed"]: r for r in remote}
     assert by_seed[1]["status"] == "ok" and by_seed[1]["metrics.f1"] == pytest.approx(0.27)

@@ -34,8 +34,9 @@ def test_killed_agent_restarts_and_rejoins(tmp_path: Path) -> None:
     # start-up timeout, once it came up to hear the STOP). Held, the run cannot end first.
     with observed_launch(tmp_path, "rejoin1", 3, "--duration", "60") as (obs, proc):
         obs.wait_tick(150, timeout=60)
-        world = pids(tmp_path)["world"]
-        os.kill(pids(tmp_path)["agent-1"], signal.SIGKILL)
+        children = pids(tmp_path)
+        world = children["world"]
+        os.kill(children["agent-1"], signal.SIGKILL)
         obs.wait_alive("agent/1", False, timeout=30)
         killed_at = obs.tick
         os.kill(world, signal.SIGSTOP)
