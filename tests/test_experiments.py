@@ -685,3 +685,21 @@ def test_sweep_of_pf_settings_gets_the_success_section_but_no_verdicts(tmp_path:
     _, report = run_experiment(other, [1], tmp_path / "b", execute=fake_block, progress=None,
                                plots=False)
     assert "## Localisation error and mission success" not in report.read_text()
+
+
+def test_the_ablation_grids_differ_only_in_each_presets_own_survey_radius() -> None:
+    """The paper-preset ablation's 'today's survey' is the preset's radius, not the default's."""
+    from rant.core.config import load_config as load
+    from rant.experiments.definitions import load_grid
+
+    grids = TESTS.parent / "rant" / "experiments" / "grids"
+    default, paper = (load_grid(grids / f) for f in (
+        "coordination-ablation.toml", "coordination-ablation-paper.toml"))
+    assert len(default.conditions) == len(paper.conditions) == 24
+    radius = "agent.fsm.survey_radius_m"
+    axes = [dict(g.grid) for g in (default, paper)]
+    assert sorted(axes[0][radius]) == [0.0, load(None).agent.fsm.survey_radius_m]
+    assert sorted(axes[1][radius]) == [0.0, load(None, preset="paper").agent.fsm.survey_radius_m]
+    assert axes[1][radius] != axes[0][radius]
+    assert {k: v for k, v in axes[0].items() if k != radius} == {
+        k: v for k, v in axes[1].items() if k != radius}
