@@ -240,6 +240,19 @@ def test_launch_flags_pick_the_observer_and_fall_back_without_display(
     assert launch_cmd.live_viewer(parser.parse_args([])) == (None, False)
 
 
+def test_a_launch_without_an_observer_never_loads_rerun_or_matplotlib() -> None:
+    """They cost about a second of every launch's start-up and a plain run needs neither."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from rant.app import launch_cmd as c; "
+            "c.live_viewer(c.build_parser().parse_args(['--robots', '2'])); "
+            "print(sorted(m for m in ('rerun', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_secure_observer_checks_the_agents_passwords(tmp_path: Path) -> None:
     from rant.core.config import override
     from rant.security.generate import generate

@@ -133,22 +133,27 @@ def labelled_overrides(args: argparse.Namespace) -> list[tuple[str, str]]:
 def live_viewer(args: argparse.Namespace) -> tuple[list[str] | None, bool]:
     """The live observer's sink flags (None: no observer), and whether to fall back to a
     post-hoc ``RUN/run.rrd`` because ``--viewer`` found no display (it says so)."""
-    from rant.analysis.live import web_url
-    from rant.analysis.recording import has_display
-
+    # Imported where used: rant.analysis.recording loads rerun and matplotlib (about 1 s of
+    # a launch's start-up), which a run without a viewer never needs.
     if args.serve:
+        from rant.analysis.live import web_url
+
         grpc = args.serve_port + 1
         print(f"launch.py: web viewer at {web_url(args.serve_host, args.serve_port, grpc)}",
               file=sys.stderr)
         return ["--serve", "--serve-host", args.serve_host, "--web-port",
                 str(args.serve_port), "--grpc-port", str(grpc)], False
-    if args.viewer and not has_display():
+    if not args.viewer:
+        return None, False
+    from rant.analysis.recording import has_display
+
+    if not has_display():
         where = str(Path(args.out) / "run.rrd") if args.out else "RUN/run.rrd"
         print(f"launch.py: no display for the rerun viewer: writing the recording to {where} "
               f"instead (open it with `rerun {where}` where there is a screen, or use --serve)",
               file=sys.stderr)
         return None, True
-    return (["--spawn"] if args.viewer else None), False
+    return ["--spawn"], False
 
 
 def overrides_from(args: argparse.Namespace) -> list[str]:
