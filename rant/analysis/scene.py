@@ -35,18 +35,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 from matplotlib import colormaps
 
+from rant.analysis.style import robot_rgb  # the figures' palette, so views and figures agree
 from rant.core.config import Config
-
-try:  # the figures' palette (issue 14, rant/analysis/style.py) once it is on main
-    from rant.analysis.style import robot_rgb
-except ImportError:  # until then the same Okabe-Ito order, defined here
-    _PALETTE = ((0, 114, 178), (213, 94, 0), (0, 158, 115), (204, 121, 167), (86, 180, 233),
-                (230, 159, 0), (240, 228, 66))
-
-    def robot_rgb(robot: int) -> tuple[int, int, int]:
-        """Robot ``robot``'s colour as 0-255 RGB (Okabe-Ito, cycles after seven)."""
-        return _PALETTE[int(robot) % len(_PALETTE)]
-
 
 APP_ID = "rant"
 
