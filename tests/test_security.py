@@ -209,10 +209,12 @@ def test_world_listener_refuses_an_agent_truth_and_other_robots_keys(plain_dir: 
         # matching subscriptions), nothing of truth or of robot 0
         assert seen["truth"] == seen["truth/**"] == seen["robot 0 sensors"] == 0
         # A sample reaches the two matching subscriptions as two inbox items: let the
-        # twin of the last one arrive before comparing (no more puts from here on).
-        count(agent, seen, {"any sensors": seen["own sensors"],
-                            "own sensors": seen["any sensors"]}, 5.0)
-        assert seen["any sensors"] == seen["own sensors"]
+        # twin of the last one arrive before comparing (no more puts from here on). The
+        # wildcard may have missed the first puts (each subscription reaches the world on
+        # its own, so one can be declared there later than the other), never held more:
+        # anything beyond the agent's own sensors on it would be robot 0's.
+        count(agent, seen, {"own sensors": seen["any sensors"]}, 5.0)
+        assert 0 < seen["any sensors"] <= seen["own sensors"]
         # forged puts first, then one allowed put: one link delivers in order, so when the
         # allowed one has arrived every forged one would have too
         for key in (k.cmd(0), k.stop(), k.tick(), k.supervisor_done(), k.ready("supervisor"),
