@@ -42,20 +42,17 @@ class Contrast:
     result: stats.TestResult
 
 
-def _truth(v: Any) -> bool:
-    return v if isinstance(v, bool) else str(v).strip().lower() == "true"
-
-
 def _cell(records: Sequence[Record], metric: str, coord: bool, survey: float,
           block: float, forbid: bool) -> dict[int, float]:
-    """``metric`` by seed in one cell of the grid (completed runs only)."""
+    """``metric`` by seed in one cell of the grid (completed runs only); the boolean factors
+    are bools as :func:`rant.experiments.records.read_csv` parses them."""
     return {int(r["seed"]): number(r, metric) for r in records
-            if r["status"] == "ok" and _truth(r[COORD]) == coord
+            if r["status"] == "ok" and r[COORD] == coord
             and float(r[SURVEY]) == survey and float(r[BLOCK]) == block
-            and _truth(r[FORBID]) == forbid}
+            and r[FORBID] == forbid}
 
 
-def levels(records: Sequence[Record], key: str) -> list[float]:
+def _levels(records: Sequence[Record], key: str) -> list[float]:
     """The sorted levels of a numeric grid factor."""
     return sorted({float(r[key]) for r in records})
 
@@ -71,7 +68,7 @@ def contrasts(records: Sequence[Record], metric: str = "metrics.blob_recall",
         x, y = stats.pair_up(a, b)
         out.append((label, stats.paired(x, y)))
 
-    surveys, blocks = levels(records, SURVEY), levels(records, BLOCK)
+    surveys, blocks = _levels(records, SURVEY), _levels(records, BLOCK)
     for s in surveys:
         for b in blocks:
             on = _cell(records, metric, True, s, b, True)
