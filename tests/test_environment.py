@@ -29,6 +29,7 @@ from runtime_helpers import (
     ROOT,
     Observer,
     finish,
+    free_port_pair,
     observed_launch,
     pid_alive,
     pids,
@@ -147,12 +148,17 @@ def test_results_go_to_the_fallback_folder_named_when_the_run_folder_refuses(
 
 @pytest.mark.parametrize("which", ["world", "supervisor"])
 def test_a_taken_listen_port_is_refused_before_any_child(tmp_path: Path, which: str) -> None:
-    """Port P (the world's) or P + 1 (the supervisor's) held by another socket."""
+    """Port P (the world's) or P + 1 (the supervisor's) held by another socket.
+
+    P comes from a pair found free a moment ago (as the launcher finds its own), so the
+    port the test leaves free is free: with any port bound by the OS, P - 1 could be
+    another test's socket, and the launcher then rightly names P - 1 instead.
+    """
+    listen = free_port_pair()
+    port = listen if which == "world" else listen + 1
     with socket.socket() as holder:
-        holder.bind(("127.0.0.1", 0))
+        holder.bind(("127.0.0.1", port))
         holder.listen(1)
-        port = holder.getsockname()[1]
-        listen = port if which == "world" else port - 1
         out = tmp_path / "run"
         line = _refused(out, "--listen", f"tcp/127.0.0.1:{listen}")
     assert f"{port} on 127.0.0.1 is already in use" in line
