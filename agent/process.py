@@ -24,7 +24,7 @@ from rant.core.config import Config, ConfigError, config_diff, config_digest, co
 from rant.core.contract import Mind
 from rant.core.keys import Keys
 from rant.core.messages import Codec, EnvState, Hello, Ready, Sensors, Stop
-from rant.net.lifecycle import WorldGoneError, run_dir, run_id, sealed_since
+from rant.net.lifecycle import SignalHold, WorldGoneError, run_dir, run_id, sealed_since
 from rant.net.livestats import live_stats
 from rant.net.outputs import collect, send
 from rant.net.radio import put, write_stats
@@ -216,9 +216,10 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
     t0 = time.monotonic()
     name = ",".join(map(str, robots))
     with Node(make_config(cfg.transport, listen, connect, f"agent-{robots[0]}",
-                          cfg.faults.stall_timeout_s)) as node:
-        host = AgentHost(cfg, robots, node, minds)
+                          cfg.faults.stall_timeout_s)) as node, SignalHold() as hold:
+        host = AgentHost(cfg, robots, node, minds)  # tokens out in here: signals held
         try:
+            hold.release()
             host.run()
         except KeyboardInterrupt:
             code = 130

@@ -22,7 +22,14 @@ from rant.core.contract import Judge
 from rant.core.keys import Keys
 from rant.core.messages import Codec, Hello, Resync, Stop, SupervisorDone
 from rant.core.rng import stream
-from rant.net.lifecycle import WorldGoneError, begin_loop, run_dir, run_id, sealed_since
+from rant.net.lifecycle import (
+    SignalHold,
+    WorldGoneError,
+    begin_loop,
+    run_dir,
+    run_id,
+    sealed_since,
+)
 from rant.net.livestats import live_stats
 from rant.net.radio import Counters, Radio, counted, write_stats
 from rant.net.reactor import serve
@@ -266,13 +273,14 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     write_environment_state(cfg, out)
     judge = (judge_factory or default_judge)(cfg)
     with Node(make_config(cfg.transport, listen, connect, "supervisor",
-                          cfg.faults.stall_timeout_s)) as node:
-        proc = SupervisorProcess(cfg, node, judge)
+                          cfg.faults.stall_timeout_s)) as node, SignalHold() as hold:
+        proc = SupervisorProcess(cfg, node, judge)  # token out in here: signals held
         if resume:
             recovery.resume(proc, recover(out))
         proc.inbox.journal = Journal(out, append=resume)
         proc.guard = StaleGuard(out, generation, cfg.faults.stall_timeout_s)
         try:
+            hold.release()
             proc.run()
         except KeyboardInterrupt:
             code = 130

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -117,6 +119,23 @@ def results(out: Path) -> dict[str, Any]:
 def pids(out: Path) -> dict[str, int]:
     """Child pids the launcher recorded."""
     return json.loads((out / "pids.json").read_text())
+
+
+def pause(pid: int, timeout: float = 30.0) -> None:
+    """SIGSTOP ``pid`` and return once every thread of it has stopped: ``kill`` returns
+    before the stop takes effect, and a process still running for a moment after it may
+    write a file the caller believes it can no longer write."""
+    os.kill(pid, signal.SIGSTOP)
+    end = time.monotonic() + timeout
+    while True:
+        states = []
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            with contextlib.suppress(FileNotFoundError):  # a thread that just ended
+                states.append((task / "stat").read_text().split(")")[-1].split()[0])
+        if states and all(s in "tT" for s in states):
+            return
+        assert time.monotonic() < end, f"process {pid} did not stop in {timeout} s: {states}"
+        time.sleep(0.005)
 
 
 def pid_alive(pid: int) -> bool:

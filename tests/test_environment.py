@@ -31,6 +31,7 @@ from runtime_helpers import (
     finish,
     free_port_pair,
     observed_launch,
+    pause,
     pid_alive,
     pids,
     results,
@@ -311,7 +312,7 @@ def test_a_stale_world_leaves_a_finished_run_folder_alone(tmp_path: Path) -> Non
                              stderr=subprocess.STDOUT, start_new_session=True)
     try:
         obs.wait_alive("world/0", True, timeout=120)
-        os.kill(world.pid, signal.SIGSTOP)
+        pause(world.pid)
         (out / "results.json").write_text('{"stop_reason": "time_limit"}')
         before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
         os.kill(world.pid, signal.SIGTERM)  # pending until it resumes
@@ -324,6 +325,45 @@ def test_a_stale_world_leaves_a_finished_run_folder_alone(tmp_path: Path) -> Non
     after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
     assert "stale, writing nothing" in (tmp_path / "world.log").read_text()
+
+
+SIGNAL_AT_TOKEN = """
+import os, signal, sys
+from rant.core.config import config_from_toml
+from rant.net.flags import add_common_args
+from rant.net.lifecycle import install_signal_handlers
+import world.process as wp
+
+built = wp.WorldProcess.__init__
+def build_then_signal(self, *args):  # the launcher's SIGTERM lands just after the token
+    built(self, *args)
+    os.kill(os.getpid(), signal.SIGTERM)
+wp.WorldProcess.__init__ = build_then_signal
+install_signal_handlers()
+cfg = config_from_toml(open(sys.argv[1]).read())
+sys.exit(wp.main(cfg, connect=[sys.argv[2]]))
+"""
+
+
+def test_a_signal_as_the_world_declares_itself_stops_it_cleanly(tmp_path: Path) -> None:
+    """SIGTERM arriving while the world is still being built (its liveliness token just
+    out) is held until its loop's ``try``: exit 130 with its outputs written, not a death
+    by SIGINT (-2) with none; the window the stale-world test above once hit under load."""
+    out = tmp_path / "run"
+    out.mkdir()
+    cfg = load_config(overrides=[override("run.out", str(out)), "run.run_id=signaltoken",
+                                 "run.robots=1", "faults.stop_linger_s=0"])
+    (out / "config.toml").write_text(cfg.to_toml())
+    obs = Observer("signaltoken", 1)
+    try:
+        proc = subprocess.run([sys.executable, "-c", SIGNAL_AT_TOKEN, str(out / "config.toml"),
+                               obs.endpoint], cwd=ROOT, capture_output=True, text=True,
+                              timeout=120)
+    finally:
+        obs.close()
+    assert proc.returncode == 130, proc.stderr
+    stats = json.loads((out / "proc" / "world.json").read_text())
+    assert stats["stop_reason"] == "interrupted" and stats["ticks"] == 0
 
 
 FAULT_KEYS = ("wall_time_s", "supervisor_restarts", "supervisor_events", "supervisor_resumed",
@@ -349,7 +389,7 @@ def _supervisor_run(out: Path, run_id: str, fault: str) -> dict[str, Any]:
         if fault == "kill":
             os.kill(old, signal.SIGKILL)
         else:
-            os.kill(old, signal.SIGSTOP)
+            pause(old)
             try:  # the launcher sees its token go and starts a replacement beside it,
                 # which claims generation 2 (files have no event: look every 0.2 s)
                 end = time.monotonic() + 90

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from rant.net.lifecycle import install_signal_handlers
+from rant.net.lifecycle import SignalHold, install_signal_handlers
 
 
 @pytest.fixture
@@ -33,3 +33,37 @@ def test_sigterm_only_leaves_sigint_alone(restore_handlers: None) -> None:
     assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
     with pytest.raises(KeyboardInterrupt, match=f"signal {int(signal.SIGTERM)}"):
         signal.raise_signal(signal.SIGTERM)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_held_during_start_up_is_raised_at_release(sig: signal.Signals,
+                                                            restore_handlers: None) -> None:
+    install_signal_handlers()
+    raising = signal.getsignal(sig)
+    with SignalHold() as hold:
+        signal.raise_signal(sig)  # set-up goes on: the signal is only recorded
+        assert hold.came == [int(sig)]
+        with pytest.raises(KeyboardInterrupt, match=f"signal {int(sig)}"):
+            hold.release()
+        assert signal.getsignal(sig) is raising  # back before it raised
+
+
+def test_a_hold_without_a_signal_releases_quietly_and_restores_on_failure(
+        restore_handlers: None) -> None:
+    install_signal_handlers()
+    raising = signal.getsignal(signal.SIGTERM)
+    with SignalHold() as hold:
+        hold.release()
+    assert signal.getsignal(signal.SIGTERM) is raising
+    with pytest.raises(RuntimeError), SignalHold():
+        raise RuntimeError("construction failed")  # never released: __exit__ restores
+    assert signal.getsignal(signal.SIGTERM) is raising
+
+
+def test_a_hold_leaves_ignored_and_default_dispositions_alone(restore_handlers: None) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with SignalHold() as hold:
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        hold.release()

@@ -23,7 +23,7 @@ from rant.core.keys import Keys
 from rant.core.messages import Codec, Ready, SupervisorDone
 from rant.core.messages import WheelCmd as Cmd
 from rant.net.barrier import Barrier
-from rant.net.lifecycle import begin_loop, run_dir, run_id, run_path, sealed_since
+from rant.net.lifecycle import SignalHold, begin_loop, run_dir, run_id, run_path, sealed_since
 from rant.net.livestats import live_stats
 from rant.net.radio import Counters, write_stats
 from rant.net.reactor import serve
@@ -198,10 +198,11 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     out, t0, born = run_dir(cfg), time.monotonic(), time.time()
     sim = (sim_factory or default_sim)(cfg)
     with Node(make_config(cfg.transport, listen, connect, "world",
-                          cfg.faults.stall_timeout_s)) as node:
-        proc = WorldProcess(cfg, node, sim)  # its liveliness token is out from here on:
-        code = 0                             # a signal from now lands in the try below
+                          cfg.faults.stall_timeout_s)) as node, SignalHold() as hold:
+        proc = WorldProcess(cfg, node, sim)  # its liveliness token goes out in here: a
+        code = 0                             # signal is held until the try below
         try:
+            hold.release()
             proc.ticker.truth.open_journal(out, cfg.run.robots)
             proc.announce_stop(proc.run())
         except (KeyboardInterrupt, StartupError, SupervisorLostError) as exc:

@@ -35,6 +35,50 @@ def install_signal_handlers(
         signal.signal(sig, handler)
 
 
+class SignalHold:
+    """Hold SIGTERM and SIGINT while a process sets up, then deliver them where it can stop.
+
+    A process's liveliness token goes out while it is still being built; a signal that
+    came then (the launcher stops a run, a paused process resumes) raised in the middle of
+    construction, outside the ``try`` that turns it into exit code 130 and writes outputs
+    (Python then dies of SIGINT: exit -2). Held, it is recorded instead, and
+    :meth:`release`, the first statement inside that ``try``, raises it there. Used as a
+    context manager so the handlers come back even if construction fails. Only Python
+    handlers are held: an ignored or default disposition is left as it is.
+    """
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self) -> None:
+        self.came: list[int] = []
+        self._before: dict[int, object] = {}
+        for sig in self.SIGNALS:
+            old = signal.getsignal(sig)
+            if callable(old):
+                self._before[sig] = old
+                signal.signal(sig, self._record)
+
+    def __enter__(self) -> SignalHold:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._restore()
+
+    def _restore(self) -> None:
+        for sig, old in self._before.items():
+            signal.signal(sig, old)  # type: ignore[arg-type]
+        self._before.clear()
+
+    def _record(self, signum: int, frame: types.FrameType | None) -> None:
+        self.came.append(signum)
+
+    def release(self) -> None:
+        """Put the handlers back; raise KeyboardInterrupt if a held signal came meanwhile."""
+        self._restore()
+        if self.came:
+            raise KeyboardInterrupt(f"signal {self.came[0]} (held during start-up)")
+
+
 def run_id(cfg: Config) -> str:
     """The run id, or the default one for a process started by hand without one."""
     return cfg.run.run_id or DEFAULT_RUN_ID
