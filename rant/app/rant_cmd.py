@@ -94,6 +94,10 @@ def parser() -> argparse.ArgumentParser:
                    help="wall seconds before a run is killed (default 3 x duration + 120)")
     e.add_argument("--in-process", action="store_true",
                    help="run serially in this process (debugging; no isolation)")
+    e.add_argument("--cold-start", action="store_true",
+                   help="start every run as fresh interpreters instead of forking it from a "
+                        "warm server per job (rant.experiments.warm; same results, about "
+                        "1.5 s more a run)")
     e.add_argument("--no-plots", action="store_true", help="skip the figures")
     e.add_argument("--retry-failed", action="store_true",
                    help="keep the runs OUT/runs.csv has as ok; run only failed or missing ones")
@@ -157,8 +161,15 @@ def _study(args: argparse.Namespace, p: argparse.ArgumentParser) -> Experiment |
 
 
 def _experiment(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
-    from rant.experiments import InProcessExecutor, SubprocessExecutor, grid, run_experiment
+    from rant.experiments import (
+        InProcessExecutor,
+        SubprocessExecutor,
+        WarmExecutor,
+        grid,
+        run_experiment,
+    )
     from rant.experiments.hypotheses import Analysis
+    from rant.experiments.warm import warm_possible
 
     if args.first_seed < 0:
         p.error("--first-seed must be >= 0")
@@ -196,9 +207,10 @@ def _experiment(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
         jobs = len(specs)  # every run is submitted; the cluster's workers pace them
         where = f"the Dask cluster at {args.scheduler} ({execute.slots()} slots)"
     else:
+        cold = args.cold_start or not warm_possible()
         execute = (InProcessExecutor(config=args.config, preset=args.preset) if args.in_process
-                   else SubprocessExecutor(config=args.config, timeout_s=timeout,
-                                           preset=args.preset))
+                   else (SubprocessExecutor if cold else WarmExecutor)(
+                       config=args.config, timeout_s=timeout, preset=args.preset))
         where = f"{jobs} at a time"
     print(f"rant: {label}: {len(specs)} runs, {where}, into {out}", file=sys.stderr)
     try:

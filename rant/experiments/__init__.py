@@ -11,9 +11,11 @@ from rant.experiments.runner import (
     InProcessExecutor,
     RunError,
     SubprocessExecutor,
+    WarmExecutor,
     run_experiment,
     run_specs,
 )
 
 __all__ = ["NAMES", "Condition", "Experiment", "InProcessExecutor", "RunError", "RunSpec",
-           "SubprocessExecutor", "experiment", "grid", "run_experiment", "run_specs"]
+           "SubprocessExecutor", "WarmExecutor", "experiment", "grid", "run_experiment",
+           "run_specs"]

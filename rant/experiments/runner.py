@@ -1,10 +1,12 @@
 """Execute run specs in parallel, record every run (failed ones too), show progress.
 
-Each run is one full multi-process mission. By default it runs in its own subprocess
-(:class:`SubprocessExecutor`), so a crash, hang or leaked thread in one run cannot take
-the experiment down: a wall-clock timeout kills that run's process group and the run is
-recorded as failed with its error. Any callable ``(spec, run_dir) -> results`` can be
-injected instead (tests, or :class:`InProcessExecutor` for debugging with a debugger).
+Each run is one full multi-process mission in its own process group, so a crash, hang or
+leaked thread in one run cannot take the experiment down: a wall-clock timeout kills that
+run's process group and the run is recorded as failed with its error. Its worker is a
+fresh interpreter (:class:`SubprocessExecutor`) or, the command line's default, a fork of
+a warm server that has the mission's imports done (:class:`WarmExecutor`, same results).
+Any callable ``(spec, run_dir) -> results`` can be injected instead (tests, or
+:class:`InProcessExecutor` for debugging with a debugger).
 """
 
 from __future__ import annotations
@@ -62,11 +64,18 @@ class SubprocessExecutor:
         run_dir.mkdir(parents=True, exist_ok=True)
         job, result = run_dir / "job.json", run_dir / "job_result.json"
         result.unlink(missing_ok=True)
-        job.write_text(json.dumps({"run_fn": self.run_fn, "config": self.config,
-                                   "preset": self.preset, "parent_pid": os.getpid(),
-                                   "overrides": run_overrides(spec, run_dir, self.tag),
-                                   "result": str(result)}), encoding="utf-8")
+        job_doc = {"run_fn": self.run_fn, "config": self.config, "preset": self.preset,
+                   "parent_pid": os.getpid(),
+                   "overrides": run_overrides(spec, run_dir, self.tag), "result": str(result)}
         log_path = run_dir / "worker.log"
+        rc = self._run(job, job_doc, log_path)
+        if rc != 0 or not result.exists():
+            raise RunError(f"exit code {rc}: {_last_error(log_path)}")
+        return json.loads(result.read_text(encoding="utf-8"))
+
+    def _run(self, job: Path, job_doc: dict[str, Any], log_path: Path) -> int:
+        """Write ``job``, run its worker to the end or the timeout; its exit code."""
+        job.write_text(json.dumps(job_doc), encoding="utf-8")
         with log_path.open("wb") as log:
             proc = subprocess.Popen([sys.executable, "-m", "rant.experiments.worker", str(job)],
                                     stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
@@ -74,16 +83,13 @@ class SubprocessExecutor:
             with self._lock:
                 self._procs.add(proc)
             try:
-                rc = proc.wait(timeout=self.timeout_s)
+                return proc.wait(timeout=self.timeout_s)
             except subprocess.TimeoutExpired:
                 self._kill(proc)
                 raise RunError(f"timeout after {self.timeout_s:.0f} s wall") from None
             finally:
                 with self._lock:
                     self._procs.discard(proc)
-        if rc != 0 or not result.exists():
-            raise RunError(f"exit code {rc}: {_last_error(log_path)}")
-        return json.loads(result.read_text(encoding="utf-8"))
 
     @staticmethod
     def _kill(proc: subprocess.Popen) -> None:
@@ -102,6 +108,64 @@ class SubprocessExecutor:
             procs = list(self._procs)
         for p in procs:
             self._kill(p)
+
+
+class WarmExecutor(SubprocessExecutor):
+    """:class:`SubprocessExecutor` whose workers are forked by warm servers
+    (:mod:`rant.experiments.warm`, one per job slot, started on first use): the same
+    isolation, timeout and records, without two interpreter start-ups a run. A server that
+    dies fails its run only; the next run starts a new one."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._idle: list[Any] = []  # warm.Server, none running a worker
+        self._busy: set[Any] = set()
+
+    def _run(self, job: Path, job_doc: dict[str, Any], log_path: Path) -> int:
+        from rant.experiments.warm import Server, WarmError
+
+        with self._lock:
+            server = self._idle.pop() if self._idle else None
+        if server is None or not server.alive():
+            server = Server()
+        with self._lock:
+            self._busy.add(server)
+        keep = False
+        try:  # the forked worker's parent is the server: it watches that pid
+            job.write_text(json.dumps({**job_doc, "parent_pid": server.proc.pid}),
+                           encoding="utf-8")
+            server.start(job, log_path)
+            try:
+                code = server.wait(self.timeout_s)
+            except TimeoutError:
+                server.kill()
+                keep = True
+                raise RunError(f"timeout after {self.timeout_s:.0f} s wall") from None
+            keep = True
+            return code
+        except WarmError as exc:
+            raise RunError(str(exc)) from None
+        finally:
+            with self._lock:
+                self._busy.discard(server)
+                if keep and server.alive():
+                    self._idle.append(server)
+                else:
+                    server.close()
+
+    def cancel(self) -> None:
+        """Stop every run still going (their workers' process groups only)."""
+        with self._lock:
+            busy = list(self._busy)
+        for server in busy:
+            server.signal_worker(signal.SIGTERM)
+
+    def close(self) -> None:
+        """End every warm server."""
+        with self._lock:
+            servers, self._idle = self._idle + list(self._busy), []
+        for server in servers:
+            server.close()
 
 
 def _last_error(log: Path) -> str:

@@ -22,6 +22,7 @@ from typing import Any, TextIO
 
 from rant.core.config import Config, override
 from rant.core.files import write_json_atomic
+from rant.launch.forkspawn import ForkedProcess, fork_module
 from rant.launch.results import (
     Evaluator,
     assemble_results,
@@ -32,6 +33,8 @@ from rant.launch.silence import Silence, stopped
 from rant.net.topology import Topology
 from rant.net.transport import free_tcp_endpoint
 
+Process = subprocess.Popen[bytes] | ForkedProcess  # a child: a fresh interpreter or a fork
+CHILD_ENV = {"RUST_LOG": "error"}  # added to every child's environment
 PORT_PAIR_TRIES = 50  # draws of a free port whose successor is free too, before giving up
 
 
@@ -56,8 +59,9 @@ class Child:
     """One spawned process."""
 
     name: str
-    proc: subprocess.Popen[bytes]
+    proc: Process
     log: Path
+    started: str = "exec"  # "fork" (of this warm process) or "exec" (a fresh interpreter)
 
     def alive(self) -> bool:
         """True while the process runs."""
@@ -82,7 +86,9 @@ class Mission:
     agent_hint: str = ""  # how to start the agents by hand (--no-agents), for start errors
 
     def spawn(self, name: str, module: str, extra: Sequence[str], again: bool = False) -> Child:
-        """Start ``python -m module`` in its own session, output to logs/<name>.log.
+        """Start ``python -m module`` in its own session, output to logs/<name>.log: a fork
+        of this process where that is safe and it is warm (:mod:`rant.launch.forkspawn`),
+        else a fresh interpreter.
 
         ``again`` replaces a dead child of that name and appends to its log.
         """
@@ -91,12 +97,15 @@ class Mission:
         log = logs / f"{name}.log"
         if again:
             self.children = [c for c in self.children if c.name != name]
+        argv = ["--config", str(self.out / "config.toml"), *extra]
         with open(log, "ab" if again else "wb") as fh:
-            proc = subprocess.Popen(
-                [sys.executable, "-m", module, "--config", str(self.out / "config.toml"),
-                 *extra], stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True, env={**os.environ, "RUST_LOG": "error"})
-        child = Child(name, proc, log)
+            proc: Process | None = fork_module(module, argv, fh, CHILD_ENV)  # a warm process
+            if proc is None:
+                proc = subprocess.Popen(
+                    [sys.executable, "-m", module, *argv], stdout=fh, stderr=subprocess.STDOUT,
+                    stdin=subprocess.DEVNULL, start_new_session=True,
+                    env={**os.environ, **CHILD_ENV})
+        child = Child(name, proc, log, "fork" if isinstance(proc, ForkedProcess) else "exec")
         self.children.append(child)
         try:
             write_json_atomic(self.out / "pids.json", {c.name: c.proc.pid for c in self.children})
@@ -272,7 +281,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 # for any reason but a clean stop (exit 0 after STOP) while the world runs
                 # is restarted with --resume, whether it was killed, crashed, or left on
                 # purpose (world gone after a stall: 4; a stray SIGTERM: 130).
-                code = supervisor.proc.returncode
+                code = supervisor.proc.returncode or 0  # ended: poll() above set it
                 if code == 4:
                     # It lost the world: a world that is ending (its session closed) exits
                     # within moments, a stalled one does not. Give it kill_grace_s.
@@ -554,7 +563,8 @@ def launch(cfg: Config, *, evaluate: Evaluator | None = None, quiet: bool = Fals
                                evaluate=evaluate if mission.started or _ticked(out) else None,
                                supervisor_restarts=mission.supervisor_restarts)
     spare = save_results(cfg, out, {"results.json": results,
-                                    "runtime.json": runtime_facts(out)})
+                                    "runtime.json": {**runtime_facts(out), "started": {
+                                        c.name: c.started for c in mission.children}}})
     if spare is not None:  # the run folder refused them: the error says where they are
         error = (f"{error}; " if error else "") + (
             f"the run folder {out} stopped taking writes: results written to "

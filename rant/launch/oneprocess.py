@@ -128,7 +128,8 @@ def cli(argv: list[str] | None = None) -> int:
     add_common_args(parser)
     args = parser.parse_args(argv)
     cfg = load_or_exit(args.config, [*overrides_from_args(args), *args.set], parser.prog)
-    logging.basicConfig(level=logging.INFO, format="mission: %(message)s")
+    # force: a mission forked from a warm process (rant.launch.forkspawn) has its handlers
+    logging.basicConfig(level=logging.INFO, format="mission: %(message)s", force=True)
     install_signal_handlers()
     return main(cfg, listen=args.listen, connect=args.connect)
 

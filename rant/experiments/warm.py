@@ -1,0 +1,221 @@
+"""A fork server for sweep runs: one warm process per job slot forks each run's worker.
+
+A sweep run started as a fresh ``python -m rant.experiments.worker`` pays two interpreter
+start-ups before its first tick: the worker's (config, launcher, evaluator: about 0.45 s)
+and its mission child's (numpy, numba, scipy's BLAS, pymunk, Zenoh, the ray kernel: about
+1.3 s), doubled on a loaded machine. ``python -m rant.experiments.warm`` imports all of it
+once, opens no Zenoh session, and then forks a worker per job; the worker's launcher forks
+the one-process mission from itself in turn (:mod:`rant.launch.forkspawn`), before it opens
+its own session. Each run is still its own process group, killed whole on a timeout, and
+its results are the same bits as a cold start's (tested).
+
+Protocol on the server's stdin and stdout, one line each: the client writes
+``JOB <job.json> <worker.log>``; the server answers ``PID <pid>`` once the worker runs and
+``EXIT <pid> <code>`` when it has ended (code as :attr:`subprocess.Popen.returncode`). The
+server ends when its stdin closes; if that happens while a worker runs (the client died),
+it stops the worker's group first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from rant.launch import forkspawn
+
+PRELOAD = ("rant.experiments.worker", "rant.analysis.mission", "rant.analysis.evaluate",
+           "rant.launch.oneprocess", "world.sim", "agent.brain", "supervisor.process")
+WATCH_S = 1.0  # s (wall): the longest the server waits on a worker before it looks again
+KILL_GRACE_S = 20.0  # s (wall) a timed-out worker gets to stop its mission before SIGKILL
+
+
+def warm_possible() -> bool:
+    """True where a fork server can work: a POSIX system with ``fork`` and pidfds (Linux)."""
+    return hasattr(os, "fork") and hasattr(os, "pidfd_open")
+
+
+class WarmError(RuntimeError):
+    """The fork server died or answered out of protocol."""
+
+
+def _run_worker(job: str, log_path: str) -> int:
+    """In the forked child: become the worker of ``job`` (own session, output to its log)."""
+    from rant.experiments import worker
+
+    os.setsid()
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    null = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(null, 0)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as a fresh interpreter has them;
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # worker.main installs its own
+    sys.argv = ["rant.experiments.worker", job]
+    return worker.main([job])
+
+
+def _fork_worker(job: str, log_path: str) -> int:
+    """Fork the worker of ``job``; its pid (the child never returns from here)."""
+    sys.stdout.flush()
+    pid = os.fork()
+    if pid:
+        return pid
+    code = 1
+    try:
+        code = _run_worker(job, log_path)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    except BaseException:  # reported in the run's log, as a fresh interpreter would
+        traceback.print_exc()
+    finally:
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
+
+
+def _wait_worker(pid: int) -> int:
+    """Wait for worker ``pid``; stop its group if the client goes away meanwhile.
+
+    Waits on the worker's pidfd (readable once it has ended) and the client's stdin
+    together, so the end of a run is seen at once, not at the next look."""
+    client_gone = False
+    pidfd = os.pidfd_open(pid)
+    try:
+        while True:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                return os.waitstatus_to_exitcode(status)
+            ready, _, _ = select.select([pidfd] if client_gone else [pidfd, sys.stdin],
+                                        [], [], WATCH_S)
+            if sys.stdin in ready and not os.read(sys.stdin.fileno(), 1 << 16):
+                client_gone = True  # EOF: nobody collects this run; stop it
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(pid, signal.SIGTERM)
+    finally:
+        os.close(pidfd)
+
+
+def serve() -> int:
+    """Preload, then fork a worker per ``JOB`` line until stdin closes."""
+    import importlib
+
+    for module in PRELOAD:
+        importlib.import_module(module)
+    forkspawn.enable()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the client's Ctrl-C is the client's
+    out = sys.stdout
+    out.write("READY\n")
+    out.flush()
+    for line in sys.stdin:
+        verb, _, rest = line.strip().partition(" ")
+        job, _, log_path = rest.partition(" ")
+        if verb != "JOB" or not job or not log_path:
+            out.write(f"ERROR bad request {line.strip()[:80]!r}\n")
+            out.flush()
+            continue
+        pid = _fork_worker(job, log_path)
+        out.write(f"PID {pid}\n")
+        out.flush()
+        code = _wait_worker(pid)
+        out.write(f"EXIT {pid} {code}\n")
+        out.flush()
+    return 0
+
+
+class Server:
+    """The client's handle on one fork server (one job slot): start it, run jobs on it."""
+
+    def __init__(self, env: dict[str, str] | None = None) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "rant.experiments.warm"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL, start_new_session=True,
+                                     env=env, bufsize=0)
+        self.worker: int | None = None  # the pid of the worker running now
+        self._buf = b""  # read from the server, not yet a whole line (no buffered reader:
+        self._line("READY", None)  # select() must see what is still to come)
+
+    def _line(self, verb: str, timeout: float | None) -> list[str]:
+        """The server's next line, which must start with ``verb``; its other words."""
+        assert self.proc.stdout is not None
+        fd = self.proc.stdout.fileno()
+        end = None if timeout is None else time.monotonic() + timeout
+        while b"\n" not in self._buf:
+            left = None if end is None else max(0.0, end - time.monotonic())
+            ready, _, _ = select.select([fd], [], [], left)
+            if not ready:
+                raise TimeoutError(verb)
+            chunk = os.read(fd, 4096)
+            if not chunk:
+                break  # EOF: the server is gone
+            self._buf += chunk
+        raw, _, self._buf = self._buf.partition(b"\n")
+        line = raw.decode(errors="replace")
+        words = line.split()
+        if not words or words[0] != verb:
+            code = self.proc.poll()
+            raise WarmError(f"fork server {'exited ' + str(code) if code is not None else 'said'}"
+                            f" {line.strip()[:80]!r} where {verb} was due")
+        return words[1:]
+
+    def alive(self) -> bool:
+        """True while the server process runs."""
+        return self.proc.poll() is None
+
+    def start(self, job: Path, log: Path) -> int:
+        """Fork the worker of ``job``; its pid."""
+        assert self.proc.stdin is not None
+        try:
+            self.proc.stdin.write(f"JOB {job} {log}\n".encode())
+        except BrokenPipeError:
+            raise WarmError(f"fork server exited {self.proc.poll()}") from None
+        self.worker = int(self._line("PID", None)[0])
+        return self.worker
+
+    def wait(self, timeout: float | None) -> int:
+        """The running worker's exit code; TimeoutError after ``timeout`` (still running)."""
+        pid, code = self._line("EXIT", timeout)
+        assert int(pid) == self.worker, (pid, self.worker)
+        self.worker = None
+        return int(code)
+
+    def kill(self) -> int:
+        """Stop the running worker's group (SIGTERM, then SIGKILL); its exit code."""
+        pid = self.worker
+        assert pid is not None
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(pid, signal.SIGTERM)  # the worker stops its mission's children
+        try:
+            return self.wait(KILL_GRACE_S)
+        except TimeoutError:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(pid, signal.SIGKILL)
+            return self.wait(None)
+
+    def signal_worker(self, sig: int) -> None:
+        """Send ``sig`` to the running worker's group, if one runs."""
+        if self.worker is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.worker, sig)
+
+    def close(self) -> None:
+        """End the server (its stdin closes; it exits once its worker, if any, has)."""
+        with contextlib.suppress(OSError):
+            if self.proc.stdin is not None:
+                self.proc.stdin.close()
+        try:
+            self.proc.wait(timeout=KILL_GRACE_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+if __name__ == "__main__":
+    sys.exit(serve())
