@@ -66,3 +66,26 @@ def test_the_supervisor_restart_limit_is_honoured(tmp_path: Path, limit: int) ->
     assert not [n for n, pid in children.items() if pid_alive(pid)]
     assert json.loads((tmp_path / "proc" / "world.json").read_text())["stop_reason"] == (
         "interrupted")
+
+
+def test_a_child_exit_wakes_the_watch_loop_at_once(tmp_path: Path) -> None:
+    """ring_on_exit puts an EXITED item into the watcher's inbox when the child ends (the
+    loop then looks at once, not a launcher_poll_s later): none while it runs."""
+    import queue
+    import subprocess
+    import sys
+    import types
+
+    from rant.launch.launcher import EXITED, Child, ring_on_exit
+
+    node = types.SimpleNamespace(inbox=queue.Queue())
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"],
+                            stdin=subprocess.PIPE)
+    ring_on_exit(Child("world", proc, tmp_path / "log"), node)
+    with pytest.raises(queue.Empty):
+        node.inbox.get(timeout=0.3)  # it runs: nothing rings
+    assert proc.stdin is not None
+    proc.stdin.close()  # now it ends
+    item = node.inbox.get(timeout=30)
+    assert (item.topic, item.key) == (EXITED, "world")
+    assert proc.wait(timeout=30) == 0

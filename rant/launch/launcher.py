@@ -11,9 +11,11 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -228,6 +230,30 @@ class Progress:
             self.bar = None
 
 
+EXITED = "exited"  # the inbox topic of a child's exit (ring_on_exit)
+
+
+def ring_on_exit(child: Child, node: Any) -> None:
+    """Put an ``EXITED`` item into ``node``'s inbox the moment ``child`` ends, so a loop
+    waiting on the node sees the exit at once instead of at its next poll
+    (``clock.launcher_poll_s``: 0.1 s late on average, for every run of a sweep)."""
+    from rant.net.transport import Inbound
+
+    try:
+        pidfd = os.pidfd_open(child.proc.pid)
+    except (OSError, AttributeError):  # already reaped, or no pidfds here: the poll finds it
+        return
+
+    def wait() -> None:
+        try:
+            select.select([pidfd], [], [])
+            node.inbox.put(Inbound(EXITED, child.name, b""))
+        finally:
+            os.close(pidfd)
+
+    threading.Thread(target=wait, name=f"rant-exit-{child.name}", daemon=True).start()
+
+
 def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) -> None:
     """Wait for the world to finish, showing progress; raise if a core child dies badly."""
     from rant.core.keys import Keys
@@ -249,12 +275,16 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
         node.subscribe(keys.progress(), "progress")
         node.subscribe(keys.stop(), "stop")
         node.watch_alive(keys.alive("supervisor"))
+        for c in mission.children:
+            ring_on_exit(c, node)
         silence = Silence(cfg.faults.kill_grace_s)
         started = False
         restarts = 0
         while world.alive():
             item = node.next(cfg.clock.launcher_poll_s)
-            if item is not None and item.topic in ("alive", "stop"):
+            if item is not None and item.topic == EXITED:
+                pass  # a child ended: the checks below look at once, not a poll later
+            elif item is not None and item.topic in ("alive", "stop"):
                 silence.on(item.topic, item.alive)
             elif item is not None:
                 msg = codec.decode(ProgressMsg, item.payload)
@@ -298,6 +328,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                 silence.clear()
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
+                ring_on_exit(supervisor, node)
             elif (supervisor is not world and started and silence.past()
                   and supervisor.alive() and world.alive() and stopped(supervisor.proc.pid)):
                 # Stopped and silent past faults.stall_timeout_s (its token went, its process
@@ -315,6 +346,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
                              "replaced while it lives; it steps aside if it resumes"})
                 supervisor = mission.spawn("supervisor", "supervisor",
                                            [*mission.supervisor_flags, "--resume"], again=True)
+                ring_on_exit(supervisor, node)
         code = world.proc.returncode
         if code not in (0, 130) and not started:
             raise LaunchError(start_failure(mission, world))
