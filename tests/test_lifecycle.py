@@ -67,3 +67,25 @@ def test_a_hold_leaves_ignored_and_default_dispositions_alone(restore_handlers: 
         assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
         hold.release()
+
+
+def test_a_hold_off_the_main_thread_holds_nothing(restore_handlers: None) -> None:
+    """Roles run as threads (rant.launch.inprocess) build a hold too: it must not fail
+    (signal.signal works only in the main thread) and leaves every handler alone."""
+    import threading
+
+    install_signal_handlers()
+    before = signal.getsignal(signal.SIGTERM)
+    errors: list[BaseException] = []
+
+    def role() -> None:
+        try:
+            with SignalHold() as hold:
+                hold.release()
+        except BaseException as exc:  # reported below
+            errors.append(exc)
+
+    t = threading.Thread(target=role)
+    t.start()
+    t.join(30)
+    assert errors == [] and signal.getsignal(signal.SIGTERM) is before

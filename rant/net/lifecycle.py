@@ -6,6 +6,7 @@ from __future__ import annotations
 import gc
 import resource
 import signal
+import threading
 import types
 from collections.abc import Iterable
 from pathlib import Path
@@ -44,7 +45,8 @@ class SignalHold:
     (Python then dies of SIGINT: exit -2). Held, it is recorded instead, and
     :meth:`release`, the first statement inside that ``try``, raises it there. Used as a
     context manager so the handlers come back even if construction fails. Only Python
-    handlers are held: an ignored or default disposition is left as it is.
+    handlers are held: an ignored or default disposition is left as it is; off the main
+    thread (a role run as a thread) it holds nothing.
     """
 
     SIGNALS = (signal.SIGTERM, signal.SIGINT)
@@ -52,6 +54,8 @@ class SignalHold:
     def __init__(self) -> None:
         self.came: list[int] = []
         self._before: dict[int, object] = {}
+        if threading.current_thread() is not threading.main_thread():
+            return  # a role run as a thread (the in-process harness): signals are not its
         for sig in self.SIGNALS:
             old = signal.getsignal(sig)
             if callable(old):
