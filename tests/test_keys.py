@@ -120,3 +120,17 @@ def test_a_key_that_names_no_robot_can_speak_for_none(key: str, payload: bytes) 
     """No robot can be read from the key, so no robot's message may come on it."""
     codec = Codec(ROBOTS)
     assert codec.decode(WheelCmd | SampleRequest, payload, K.robot_of(key)) is None
+
+
+def test_robot_of_answers_the_same_from_its_cache_and_forged_keys_cannot_grow_it() -> None:
+    from rant.core.keys import ROBOT_OF_CACHE
+
+    k = Keys("cache")
+    for _ in range(2):  # the second pass answers from the cache
+        assert k.robot_of(k.cmd(3)) == 3
+        assert k.robot_of(k.cmd("03")) == -1
+        assert k.robot_of("rant/other/robot/3/cmd") is None
+    for i in range(ROBOT_OF_CACHE + 500):  # a flood of forged ids, each key new
+        assert k.robot_of(k.cmd(f"x{i}")) == -1
+    assert len(k._robot_of) == ROBOT_OF_CACHE
+    assert k.robot_of(k.radio_up(7)) == 7  # past the bound: still answered, not kept

@@ -22,6 +22,9 @@ One function per key so no process spells a key by hand. The tree:
 
 from __future__ import annotations
 
+_UNKNOWN = object()  # robot_of has not seen the key yet
+ROBOT_OF_CACHE = 4096  # keys whose robot id is kept: every key of a 1000-robot run
+
 
 class Keys:
     """Key expressions for run ``run_id``."""
@@ -30,6 +33,7 @@ class Keys:
         if not run_id or any(c in run_id for c in "/*$?#"):
             raise ValueError(f"run id {run_id!r} is not a valid key chunk")
         self.root = f"rant/{run_id}"
+        self._robot_of: dict[str, int | None] = {}  # robot_of's answers (a few per robot)
 
     def sensors(self, robot: int | str) -> str:
         """World -> agent ``robot``: per-tick sensor packet."""
@@ -137,6 +141,16 @@ class Keys:
         or more) gives -1: it speaks for no robot, so a message claiming any robot on it is
         refused. Other keys give the id in their last chunk, or None.
         """
+        known = self._robot_of.get(key, _UNKNOWN)
+        if known is not _UNKNOWN:
+            return known  # type: ignore[return-value]
+        robot = self._parse_robot(key)
+        if len(self._robot_of) < ROBOT_OF_CACHE:  # forged keys cannot grow it without bound
+            self._robot_of[key] = robot
+        return robot
+
+    def _parse_robot(self, key: str) -> int | None:
+        """:meth:`robot_of` worked out (it asks once per key)."""
         prefix = self.root + "/"
         if not key.startswith(prefix):
             return None

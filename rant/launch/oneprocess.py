@@ -3,8 +3,8 @@
 All roles share one Zenoh session, so every message still crosses Zenoh on the same keys
 and in the same encoding, by local routing, with no sockets between roles; the launcher's
 observer and agents on other hosts may still connect to its listener. One thread steps
-the roles' reactors (``handle``, ``advance``, ``idle``) in tick order -- world, supervisor,
-agents -- polling each role's Zenoh FIFO channels (a put from the same session is in the
+the roles' reactors (``handle``, ``advance``, ``idle``) in tick order -- world, agents,
+supervisor -- polling each role's Zenoh FIFO channels (a put from the same session is in the
 channel when the put returns; a Python callback would run later on a Zenoh thread), instead
 of one thread per role, which under the GIL cost what the sockets saved
 (DESIGN section 8). Each role keeps its own inbox, counters, streams and digest, so the
@@ -98,7 +98,11 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
                 "world": world.node, "supervisor": sup.node,
                 **{f"agent-{g[0]}": h.node for g, h in zip(groups, hosts, strict=True)}},
                 lambda: world.ticker.tick)
-            reason = drive(world, [world, sup, *hosts], cfg.clock.one_process_idle_s, live)
+            # Agents before the supervisor: a tick then flows world (SENSORS) -> agents
+            # (commands, radio, DONE) -> supervisor (its DONE) -> world in one pass of
+            # step_all; world, supervisor, agents took two (the second found the agents'
+            # inboxes empty). Results are the same (tests/test_oneprocess.py).
+            reason = drive(world, [world, *hosts, sup], cfg.clock.one_process_idle_s, live)
             world.announce_stop(reason)
         except (KeyboardInterrupt, StartupError, SupervisorLostError, WorldGoneError,
                 TimeoutError) as exc:

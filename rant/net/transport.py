@@ -166,7 +166,9 @@ class Node:
         self.max_backlog = 0  # deepest inbox seen: stays bounded when the loop keeps up
         self.window_backlog = 0  # deepest since rant.net.livestats last read it (and reset)
         self._subs: list[Any] = []
-        self._channels: list[tuple[str, Any, bool]] = []  # topic, subscriber, liveliness?
+        # topic, the subscriber's try_recv, liveliness?, its key if it has no wildcard (a
+        # sample on it can only carry that key: str(key_expr) costs 0.3 us a sample)
+        self._channels: list[tuple[str, Any, bool, str | None]] = []
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._tokens: list[zenoh.LivelinessToken] = []
 
@@ -196,7 +198,7 @@ class Node:
             sub = self.session.declare_subscriber(
                 key, zenoh.handlers.FifoChannel(self.channel_size))
             self._subs.append(sub)
-            self._channels.append((topic, sub, False))
+            self._channels.append((topic, sub.try_recv, False, None if "*" in key else key))
             return
         put = self.inbox.put
 
@@ -211,7 +213,7 @@ class Node:
             sub = self.session.liveliness().declare_subscriber(
                 key, zenoh.handlers.FifoChannel(self.channel_size), history=True)
             self._subs.append(sub)
-            self._channels.append((topic, sub, True))
+            self._channels.append((topic, sub.try_recv, True, None))
             return
         put = self.inbox.put
         delete = zenoh.SampleKind.DELETE
@@ -264,11 +266,11 @@ class Node:
             while not self.inbox.empty():  # left there by next()
                 out.append(self.inbox.get_nowait())
             delete = zenoh.SampleKind.DELETE
-            for topic, sub, token in self._channels:
-                recv = sub.try_recv
+            for topic, recv, token, fixed in self._channels:
                 while (s := recv()) is not None:
                     out.append(Inbound(topic, str(s.key_expr), b"", s.kind != delete) if token
-                               else Inbound(topic, str(s.key_expr), s.payload.to_bytes()))
+                               else Inbound(topic, fixed or str(s.key_expr),
+                                            s.payload.to_bytes()))
             if len(out) > self.window_backlog:
                 self.window_backlog = len(out)
                 if len(out) > self.max_backlog:
