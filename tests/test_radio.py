@@ -159,3 +159,26 @@ def test_write_stats_is_whole_json_with_resources(tmp_path: Path) -> None:
     assert data["sent"] == 3 and data["dropped"] == 1 and data["digest"] == "00" * 16
     assert set(data["resources"]) >= {"cpu_s", "peak_rss_mib"}
     assert [p.name for p in path.parent.iterdir()] == ["agent-0.json"]
+
+
+BIG_PARENT = """
+import subprocess, sys
+ballast = bytearray(300 * 1024 * 1024)  # 300 MiB touched: the parent's high-water mark
+ballast[::4096] = b"x" * len(ballast[::4096])
+child = ("from rant.net.radio import peak_rss_mib; import resource; "
+         "print(peak_rss_mib(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)")
+print(subprocess.run([sys.executable, "-c", child], capture_output=True, text=True,
+                     check=True).stdout)
+"""
+
+
+def test_a_child_of_a_big_parent_reports_its_own_peak_rss() -> None:
+    """A process started by a 300 MiB parent (a warm sweep worker starts agents) reports
+    its own peak, not the parent's high-water mark that Linux carries across exec."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", BIG_PARENT], capture_output=True, text=True,
+                         check=True, timeout=120).stdout.split()
+    own, inherited = float(out[0]), float(out[1])
+    assert own < 150, (own, inherited)  # a bare interpreter with rant.net: tens of MiB

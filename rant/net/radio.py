@@ -97,11 +97,25 @@ def put(pub: zenoh.Publisher, key: str, msg: object, counters: Counters | None =
     pub.put(counted(key, msg, counters))
 
 
+def peak_rss_mib() -> float:
+    """This process's own peak RSS (MiB): ``VmHWM``, the high-water mark of its memory
+    since its ``exec``. ``ru_maxrss`` is not: Linux carries a parent's high-water mark into
+    a child across fork and exec, so an agent started by a 180 MB warm worker reported
+    180 MB (seen in sweeps, docs/performance.md "A trap in the RSS figures"). Falls back to
+    ``ru_maxrss`` where there is no ``/proc``."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def resource_usage() -> dict[str, float]:
     """CPU seconds (in all, and since the tick loop began) and peak RSS (MiB) so far."""
-    ru = resource.getrusage(resource.RUSAGE_SELF)
     return {"cpu_s": process_cpu_s(), "loop_cpu_s": loop_cpu_s(),
-            "peak_rss_mib": ru.ru_maxrss / 1024.0}
+            "peak_rss_mib": peak_rss_mib()}
 
 
 def write_stats(path: Path, data: dict[str, object]) -> None:
