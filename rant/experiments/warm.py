@@ -45,11 +45,14 @@ class WarmError(RuntimeError):
     """The fork server died or answered out of protocol."""
 
 
-def _run_worker(job: str, log_path: str) -> int:
-    """In the forked child: become the worker of ``job`` (own session, output to its log)."""
+def _run_worker(job: str, log_path: str, ready: int) -> int:
+    """In the forked child: become the worker of ``job`` (own session, output to its log);
+    ``ready`` is written to once the session exists, so its group can be signalled."""
     from rant.experiments import worker
 
     os.setsid()
+    os.write(ready, b".")
+    os.close(ready)
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     null = os.open(os.devnull, os.O_RDONLY)
     os.dup2(null, 0)
@@ -62,14 +65,20 @@ def _run_worker(job: str, log_path: str) -> int:
 
 
 def _fork_worker(job: str, log_path: str) -> int:
-    """Fork the worker of ``job``; its pid (the child never returns from here)."""
+    """Fork the worker of ``job``; its pid once it leads its own process group (a stop
+    sent to the group before that would find none and be lost). The child never returns."""
     sys.stdout.flush()
+    r, w = os.pipe()
     pid = os.fork()
     if pid:
+        os.close(w)
+        os.read(r, 1)  # its setsid is done (or it died: EOF)
+        os.close(r)
         return pid
     code = 1
     try:
-        code = _run_worker(job, log_path)
+        os.close(r)
+        code = _run_worker(job, log_path, w)
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
     except BaseException:  # reported in the run's log, as a fresh interpreter would

@@ -104,12 +104,19 @@ def fork_module(module: str, argv: Sequence[str], log: IO[bytes],
     cli = importlib.import_module(module).cli
     for stream in (sys.stdout, sys.stderr):  # nothing buffered here is written twice
         stream.flush()
+    r, w = os.pipe()
     pid = os.fork()
-    if pid:
+    if pid:  # as Popen(start_new_session=True), return once the child leads its own group:
+        os.close(w)  # a stop sent to the group before that would find none
+        os.read(r, 1)
+        os.close(r)
         return ForkedProcess(pid, [sys.executable, "-m", module, *argv])
     code = 1
     try:  # the child: from here on it never returns into the caller's stack
+        os.close(r)
         os.setsid()
+        os.write(w, b".")
+        os.close(w)
         null = os.open(os.devnull, os.O_RDONLY)
         os.dup2(null, 0)
         os.dup2(log.fileno(), 1)
