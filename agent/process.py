@@ -238,7 +238,8 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
                 log.warning("robot %s: the run folder %s was finished while this agent was "
                             "silent: stale, writing nothing", name, out)
             elif code != 2:  # a refused agent was never in the run: its files would be noise
-                finish(host, minds, out, time.monotonic() - t0)
+                with SignalHold():  # a stop now would cut the files it is writing
+                    finish(host, minds, out, time.monotonic() - t0)
             if code in (0, 130) and not stale:  # the world is there (or may be): the run
                 deliver(host, out)              # folder is its
     return code

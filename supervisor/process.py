@@ -299,7 +299,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
                             "silent: stale, writing nothing", out)
                 proc.inbox.journal.close()
             else:
-                finish(proc, out, time.monotonic() - t0)
+                with SignalHold():  # a stop now (the launcher's, the world gone) would cut
+                    finish(proc, out, time.monotonic() - t0)  # the files it is writing
     return code
 
 

@@ -366,6 +366,52 @@ def test_a_signal_as_the_world_declares_itself_stops_it_cleanly(tmp_path: Path) 
     assert stats["stop_reason"] == "interrupted" and stats["ticks"] == 0
 
 
+SIGNAL_WHILE_WRITING = """
+import os, signal, sys
+from rant.core.config import config_from_toml
+from rant.net.lifecycle import install_signal_handlers
+import supervisor.process as sp
+import supervisor.referee as ref
+
+saved = ref.Referee.save
+def save_under_a_second_signal(self, out):  # the launcher's SIGTERM lands mid-write
+    os.kill(os.getpid(), signal.SIGTERM)
+    saved(self, out)
+ref.Referee.save = save_under_a_second_signal
+install_signal_handlers()
+cfg = config_from_toml(open(sys.argv[1]).read())
+sys.exit(sp.main(cfg, connect=[sys.argv[2]]))
+"""
+
+
+def test_a_signal_while_the_supervisor_writes_its_outputs_does_not_cut_them(
+        tmp_path: Path) -> None:
+    """Stopped (SIGTERM) and then signalled again while it writes maps.npz, as when the
+    world dies and the launcher stops everyone at once: the files come out whole."""
+    import numpy as np
+
+    out = tmp_path / "run"
+    out.mkdir()
+    cfg = load_config(overrides=[override("run.out", str(out)), "run.run_id=signalwrite",
+                                 "run.robots=1"])
+    (out / "config.toml").write_text(cfg.to_toml())
+    obs = Observer("signalwrite", 1)
+    try:
+        sup = subprocess.Popen([sys.executable, "-c", SIGNAL_WHILE_WRITING,
+                                str(out / "config.toml"), obs.endpoint], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        obs.wait_alive("supervisor/0", True, timeout=120)
+        sup.send_signal(signal.SIGTERM)
+        log, _ = sup.communicate(timeout=120)
+    finally:
+        obs.close()
+    assert sup.returncode == 130, log
+    with np.load(out / "maps.npz") as maps:  # whole: every array reads (zip CRCs hold)
+        assert {"R", "P", "V", "B", "C", "blob_mask"} <= set(maps.files), log
+        assert all(maps[name].size for name in maps.files)
+    assert json.loads((out / "proc" / "supervisor.json").read_text())["role"] == "supervisor"
+
+
 FAULT_KEYS = ("wall_time_s", "supervisor_restarts", "supervisor_events", "supervisor_resumed",
               "git_commit", "rant_version")  # as tests/test_faults.py: the fault's record
 STALL_S = 2.0  # s (wall) ; faults.stall_timeout_s of the stale-supervisor runs: a short wait

@@ -216,14 +216,16 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
                             "stale, writing nothing", out)
                 proc.ticker.truth.abandon()
             else:
-                finish(proc, out, time.monotonic() - t0)
+                with SignalHold():  # a stop now would cut the files it is writing; the
+                    finish(proc, out, time.monotonic() - t0)  # wait below may be cut
                 try:
                     linger(proc, cfg.faults.stop_linger_s)
                 except KeyboardInterrupt:
                     proc.outputs.interrupted = True  # stopped while it waited: say so per robot
                     code = code or 130
                 finally:
-                    record_outputs(proc, out)
+                    with SignalHold():
+                        record_outputs(proc, out)
     return code
 
 

@@ -27,7 +27,7 @@ from agent.process import AgentHost, default_mind
 from agent.process import finish as finish_agents
 from rant.core.config import Config
 from rant.net.flags import add_common_args, load_or_exit, overrides_from_args
-from rant.net.lifecycle import WorldGoneError, install_signal_handlers, run_dir
+from rant.net.lifecycle import SignalHold, WorldGoneError, install_signal_handlers, run_dir
 from rant.net.livestats import LiveStats, live_stats
 from rant.net.reactor import Reactor
 from rant.net.transport import Node, make_config
@@ -111,15 +111,16 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
                 log.error("%s", exc)
             world.announce_stop("interrupted")
         finally:
-            step_all([sup, *hosts])  # they take the STOP
-            wall = time.monotonic() - t0
-            finish_world(world, out, wall)
-            finish_supervisor(sup, out, wall)
-            for host in hosts:
-                finish_agents(host, minds, out, wall)
-            # Every agent wrote into this very folder: nothing to collect over Zenoh.
-            world.outputs.note_local(range(cfg.run.robots))
-            record_outputs(world, out)
+            with SignalHold():  # a stop now would cut the files being written
+                step_all([sup, *hosts])  # they take the STOP
+                wall = time.monotonic() - t0
+                finish_world(world, out, wall)
+                finish_supervisor(sup, out, wall)
+                for host in hosts:
+                    finish_agents(host, minds, out, wall)
+                # Every agent wrote into this very folder: nothing to collect over Zenoh.
+                world.outputs.note_local(range(cfg.run.robots))
+                record_outputs(world, out)
             for node in nodes:
                 node.close()
     return code

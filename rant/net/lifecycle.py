@@ -37,7 +37,8 @@ def install_signal_handlers(
 
 
 class SignalHold:
-    """Hold SIGTERM and SIGINT while a process sets up, then deliver them where it can stop.
+    """Hold SIGTERM and SIGINT while a process sets up, then deliver them where it can stop;
+    or while it writes its outputs, where a stop is already under way and would only cut them.
 
     A process's liveliness token goes out while it is still being built; a signal that
     came then (the launcher stops a run, a paused process resumes) raised in the middle of
