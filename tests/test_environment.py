@@ -296,16 +296,22 @@ def test_a_run_folder_that_fills_mid_run_sends_results_to_the_named_fallback(
     assert res["stop_reason"] == "interrupted" and res["error"]
 
 
+def _one_robot_folder(tmp_path: Path, run_id: str, *overrides: str) -> tuple[Path, Observer]:
+    """A run folder with a one-robot config for processes started by hand, and an observer
+    of run ``run_id`` for them to dial."""
+    out = tmp_path / "run"
+    out.mkdir()
+    cfg = load_config(overrides=[override("run.out", str(out)), f"run.run_id={run_id}",
+                                 "run.robots=1", *overrides])
+    (out / "config.toml").write_text(cfg.to_toml())
+    return out, Observer(run_id, 1)
+
+
 @pytest.mark.slow
 def test_a_stale_world_leaves_a_finished_run_folder_alone(tmp_path: Path) -> None:
     """A world paused (SIGSTOP) while its run is finished without it (the launcher wrote
     results.json), then resumed (SIGCONT) and stopped: it writes nothing into the folder."""
-    out = tmp_path / "run"
-    out.mkdir()
-    cfg = load_config(overrides=[override("run.out", str(out)), "run.run_id=staleworld",
-                                 "run.robots=1"])
-    (out / "config.toml").write_text(cfg.to_toml())
-    obs = Observer("staleworld", 1)
+    out, obs = _one_robot_folder(tmp_path, "staleworld")
     log = open(tmp_path / "world.log", "wb")  # noqa: SIM115 - the child owns it
     world = subprocess.Popen([sys.executable, "-m", "world", "--config", str(out / "config.toml"),
                               "--connect", obs.endpoint], cwd=ROOT, stdout=log,
@@ -349,12 +355,7 @@ def test_a_signal_as_the_world_declares_itself_stops_it_cleanly(tmp_path: Path) 
     """SIGTERM arriving while the world is still being built (its liveliness token just
     out) is held until its loop's ``try``: exit 130 with its outputs written, not a death
     by SIGINT (-2) with none; the window the stale-world test above once hit under load."""
-    out = tmp_path / "run"
-    out.mkdir()
-    cfg = load_config(overrides=[override("run.out", str(out)), "run.run_id=signaltoken",
-                                 "run.robots=1", "faults.stop_linger_s=0"])
-    (out / "config.toml").write_text(cfg.to_toml())
-    obs = Observer("signaltoken", 1)
+    out, obs = _one_robot_folder(tmp_path, "signaltoken", "faults.stop_linger_s=0")
     try:
         proc = subprocess.run([sys.executable, "-c", SIGNAL_AT_TOKEN, str(out / "config.toml"),
                                obs.endpoint], cwd=ROOT, capture_output=True, text=True,
@@ -390,12 +391,7 @@ def test_a_signal_while_the_supervisor_writes_its_outputs_does_not_cut_them(
     world dies and the launcher stops everyone at once: the files come out whole."""
     import numpy as np
 
-    out = tmp_path / "run"
-    out.mkdir()
-    cfg = load_config(overrides=[override("run.out", str(out)), "run.run_id=signalwrite",
-                                 "run.robots=1"])
-    (out / "config.toml").write_text(cfg.to_toml())
-    obs = Observer("signalwrite", 1)
+    out, obs = _one_robot_folder(tmp_path, "signalwrite")
     try:
         sup = subprocess.Popen([sys.executable, "-c", SIGNAL_WHILE_WRITING,
                                 str(out / "config.toml"), obs.endpoint], cwd=ROOT,
