@@ -176,3 +176,36 @@ def test_the_timeout_kills_a_warm_run_and_says_so(tmp_path: Path, tests_on_path:
             ex(spec, tmp_path / "hang")
     finally:
         ex.close()
+
+
+CTRL_C_SWEEP = """
+import sys
+from pathlib import Path
+from rant.experiments import WarmExecutor, grid, run_specs
+ex = WarmExecutor(run_fn="fake_missions:run", timeout_s=600.0)
+try:
+    run_specs(grid("coordination", [4]), Path(sys.argv[1]), ex, jobs=2, progress=None)
+finally:
+    ex.close()
+print("returned")
+"""
+
+
+def test_ctrl_c_on_a_warm_sweep_stops_every_run_and_server(tmp_path: Path,
+                                                          tests_on_path: None) -> None:
+    """SIGINT to a sweep whose two runs hang: it returns, and every process it had started
+    (the servers, the workers they forked) is gone, none left holding the machine."""
+    import psutil
+
+    sweep = subprocess.Popen([sys.executable, "-c", CTRL_C_SWEEP, str(tmp_path)], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    me = psutil.Process(sweep.pid)
+    end = time.monotonic() + 120
+    while len(family := me.children(recursive=True)) < 4:  # 2 servers, 2 workers
+        assert time.monotonic() < end, f"the sweep started {family}"
+        time.sleep(0.05)
+    sweep.send_signal(signal.SIGINT)
+    out, _ = sweep.communicate(timeout=120)
+    assert "interrupted" in out and "returned" in out, out
+    for p in family:
+        _wait_gone(p.pid, 30)
