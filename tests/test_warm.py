@@ -209,3 +209,13 @@ def test_ctrl_c_on_a_warm_sweep_stops_every_run_and_server(tmp_path: Path,
     assert "interrupted" in out and "returned" in out, out
     for p in family:
         _wait_gone(p.pid, 30)
+
+
+def test_a_server_that_cannot_start_says_why(tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """A broken environment (a module shadowing numba, which the server preloads) fails
+    with the server's own last error line, not a bare end of its pipe."""
+    (tmp_path / "numba.py").write_text("raise ImportError('numba is broken here')\n")
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    with pytest.raises(Exception, match=r"fork server exited 1 .*numba is broken here"):
+        Server()

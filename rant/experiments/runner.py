@@ -127,7 +127,10 @@ class WarmExecutor(SubprocessExecutor):
         with self._lock:
             server = self._idle.pop() if self._idle else None
         if server is None or not server.alive():
-            server = Server()
+            try:
+                server = Server()
+            except WarmError as exc:  # e.g. an import that fails: the run says which
+                raise RunError(str(exc)) from None
         with self._lock:
             self._busy.add(server)
         keep = False

@@ -24,6 +24,7 @@ import select
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -143,9 +144,10 @@ class Server:
     """The client's handle on one fork server (one job slot): start it, run jobs on it."""
 
     def __init__(self, env: dict[str, str] | None = None) -> None:
+        self._err = tempfile.TemporaryFile()  # noqa: SIM115 - closed by close(); its errors
         self.proc = subprocess.Popen([sys.executable, "-m", "rant.experiments.warm"],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.DEVNULL, start_new_session=True,
+                                     stderr=self._err, start_new_session=True,
                                      env=env, bufsize=0)
         self.worker: int | None = None  # the pid of the worker running now
         self._buf = b""  # read from the server, not yet a whole line (no buffered reader:
@@ -169,10 +171,24 @@ class Server:
         line = raw.decode(errors="replace")
         words = line.split()
         if not words or words[0] != verb:
-            code = self.proc.poll()
+            code = self.proc.poll() if words else self._exit_code()
             raise WarmError(f"fork server {'exited ' + str(code) if code is not None else 'said'}"
-                            f" {line.strip()[:80]!r} where {verb} was due")
+                            f" {line.strip()[:80]!r} where {verb} was due{self._last_error()}")
         return words[1:]
+
+    def _exit_code(self) -> int | None:
+        """The server's exit code once its pipe closed (it exits right after)."""
+        try:
+            return self.proc.wait(timeout=KILL_GRACE_S)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def _last_error(self) -> str:
+        """``: <its last line on stderr>``, or nothing if it wrote none."""
+        self._err.seek(0)
+        lines = [ln for ln in self._err.read().decode(errors="replace").splitlines()
+                 if ln.strip()]
+        return f": {lines[-1].strip()[:300]}" if lines else ""
 
     def alive(self) -> bool:
         """True while the server process runs."""
@@ -224,6 +240,7 @@ class Server:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+        self._err.close()
 
 
 if __name__ == "__main__":
