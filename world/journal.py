@@ -40,6 +40,15 @@ class TruthJournal:
             self.fd = -1
 
 
+def has_ticks(run_dir: Path) -> bool:
+    """True once the world journaled a tick in ``run_dir`` (a record after the header): the
+    run is going, whatever a watcher has heard of it yet."""
+    try:
+        return (run_dir / JOURNAL).stat().st_size > 8
+    except OSError:
+        return False
+
+
 def read(path: Path) -> dict[str, np.ndarray]:
     """The journal as arrays ``ticks`` (T,), ``x y theta`` (N, T); a torn last record is cut."""
     raw = path.read_bytes()

@@ -261,6 +261,7 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
     from rant.core.messages import Progress as ProgressMsg
     from rant.net.lifecycle import run_id
     from rant.net.transport import Node, make_config
+    from world.journal import has_ticks
 
     keys = Keys(run_id(cfg))
     codec = Codec(cfg.run.robots)
@@ -283,7 +284,11 @@ def _watch(mission: Mission, cfg: Config, topo: Topology, progress: Progress) ->
         while world.alive():
             item = node.next(cfg.clock.launcher_poll_s)
             if item is not None and item.topic == EXITED:
-                pass  # a child ended: the checks below look at once, not a poll later
+                # A child ended: the checks below look at once, not a poll later. Whether
+                # the run is going is then read off the world's journal too: the first
+                # PROGRESS can be lost while this watcher's link comes up, and the next
+                # comes clock.progress_period_s later, after such a death.
+                started = mission.started = started or has_ticks(mission.out)
             elif item is not None and item.topic in ("alive", "stop"):
                 silence.on(item.topic, item.alive)
             elif item is not None:
