@@ -27,24 +27,22 @@ def _start_agent(run: Path, robot: int, observer: str) -> subprocess.Popen[bytes
 
 
 def test_killed_agent_restarts_and_rejoins(tmp_path: Path) -> None:
-    # The world is held (SIGSTOP, within the stall timeout) while the new agent starts: on a
-    # loaded machine an interpreter's start-up took longer than the rest of the 60 s run,
-    # which then ended before the agent could join (twice in 2026-12-17's runs beside
-    # experiment jobs: once the agent came up after the world had gone and waited out its
-    # start-up timeout, once it came up to hear the STOP). Held, the run cannot end first.
-    with observed_launch(tmp_path, "rejoin1", 3, "--duration", "60") as (obs, proc):
+    # The run must outlast the new agent's start-up even on a loaded machine (an
+    # interpreter's start took longer than the rest of a 60 s run there, twice on
+    # 2026-12-17). Holding the world with SIGSTOP while the agent started made that sure,
+    # but an agent that dials a stopped world can fail to link to it for the rest of the
+    # run (seen twice in 21 runs: "world HELLO not heard" for 60 s). So the run is long
+    # instead: 300 s simulated, with STOP_ALL out of reach, about 10 s of wall after the kill
+    # on a quiet machine and proportionally more on a loaded one (the run slows with it).
+    with observed_launch(tmp_path, "rejoin1", 3, "--duration", "300", "--set",
+                         "supervisor.hotspots_to_stop=1000") as (obs, proc):
         obs.wait_tick(150, timeout=60)
         children = pids(tmp_path)
-        world = children["world"]
         os.kill(children["agent-1"], signal.SIGKILL)
         obs.wait_alive("agent/1", False, timeout=30)
         killed_at = obs.tick
-        os.kill(world, signal.SIGSTOP)
-        try:
-            again = _start_agent(tmp_path, 1, obs.endpoint)
-            obs.wait_alive("agent/1", True, timeout=60)
-        finally:
-            os.kill(world, signal.SIGCONT)
+        again = _start_agent(tmp_path, 1, obs.endpoint)
+        obs.wait_alive("agent/1", True, timeout=60)
         assert finish(proc, timeout=120) == 0
         assert again.wait(timeout=30) == 0
     res = results(tmp_path)
