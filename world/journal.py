@@ -44,7 +44,7 @@ def has_ticks(run_dir: Path) -> bool:
     """True once the world journaled a tick in ``run_dir`` (a record after the header): the
     run is going, whatever a watcher has heard of it yet."""
     try:
-        return (run_dir / JOURNAL).stat().st_size > 8
+        return (run_dir / JOURNAL).stat().st_size > 8  # the header: the robot count, int64
     except OSError:
         return False
 

@@ -26,7 +26,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import traceback
 from pathlib import Path
 
 from rant.launch import forkspawn
@@ -46,49 +45,17 @@ class WarmError(RuntimeError):
     """The fork server died or answered out of protocol."""
 
 
-def _run_worker(job: str, log_path: str, ready: int) -> int:
-    """In the forked child: become the worker of ``job`` (own session, output to its log);
-    ``ready`` is written to once the session exists, so its group can be signalled."""
+def _fork_worker(job: str, log_path: str) -> int:
+    """Fork the worker of ``job`` (:func:`rant.launch.forkspawn.fork_session`: own session,
+    output to ``log_path``); its pid."""
     from rant.experiments import worker
 
-    os.setsid()
-    os.write(ready, b".")
-    os.close(ready)
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-    null = os.open(os.devnull, os.O_RDONLY)
-    os.dup2(null, 0)
-    os.dup2(fd, 1)
-    os.dup2(fd, 2)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as a fresh interpreter has them;
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # worker.main installs its own
-    sys.argv = ["rant.experiments.worker", job]
-    return worker.main([job])
-
-
-def _fork_worker(job: str, log_path: str) -> int:
-    """Fork the worker of ``job``; its pid once it leads its own process group (a stop
-    sent to the group before that would find none and be lost). The child never returns."""
-    sys.stdout.flush()
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid:
-        os.close(w)
-        os.read(r, 1)  # its setsid is done (or it died: EOF)
-        os.close(r)
-        return pid
-    code = 1
     try:
-        os.close(r)
-        code = _run_worker(job, log_path, w)
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else 1
-    except BaseException:  # reported in the run's log, as a fresh interpreter would
-        traceback.print_exc()
+        return forkspawn.fork_session(lambda: worker.main([job]), fd,
+                                      ["rant.experiments.worker", job])
     finally:
-        with contextlib.suppress(Exception):
-            sys.stdout.flush()
-            sys.stderr.flush()
-        os._exit(code)
+        os.close(fd)
 
 
 def _wait_worker(pid: int) -> int:
@@ -143,12 +110,12 @@ def serve() -> int:
 class Server:
     """The client's handle on one fork server (one job slot): start it, run jobs on it."""
 
-    def __init__(self, env: dict[str, str] | None = None) -> None:
+    def __init__(self) -> None:
         self._err = tempfile.TemporaryFile()  # noqa: SIM115 - closed by close(); its errors
         self.proc = subprocess.Popen([sys.executable, "-m", "rant.experiments.warm"],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=self._err, start_new_session=True,
-                                     env=env, bufsize=0)
+                                     bufsize=0)
         self.worker: int | None = None  # the pid of the worker running now
         self._buf = b""  # read from the server, not yet a whole line (no buffered reader:
         self._line("READY", None)  # select() must see what is still to come)

@@ -21,18 +21,17 @@ import contextlib
 import importlib
 import os
 import re
+import select
 import signal
 import subprocess
 import sys
-import time
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import IO
 
 FORKABLE = ("rant.launch.oneprocess",)  # modules whose ``cli(argv)`` a fork may run
 ZENOH_THREAD = re.compile(r"^(acc|app|net|rx|tx)-\d+$")  # Zenoh runtime pools' thread names
-WAIT_STEP_S = 0.005  # s (wall): how often a timed wait looks at a forked child again
 
 _enabled: list[bool] = []
 
@@ -78,54 +77,53 @@ class ForkedProcess:
 
     def wait(self, timeout: float | None = None) -> int:
         """Wait for the child to end; :class:`subprocess.TimeoutExpired` after ``timeout``."""
-        if timeout is None:
-            while self.returncode is None:
-                try:
-                    _, status = os.waitpid(self.pid, 0)
-                    self.returncode = os.waitstatus_to_exitcode(status)
-                except ChildProcessError:
-                    self.returncode = -1
-            return self.returncode
-        end = time.monotonic() + timeout
-        while (code := self.poll()) is None:  # waitpid has no timeout: look in short steps,
-            if time.monotonic() >= end:       # as Popen.wait(timeout) does
-                raise subprocess.TimeoutExpired(self.args, timeout)
-            time.sleep(WAIT_STEP_S)
+        if self.poll() is None:
+            try:
+                pidfd = os.pidfd_open(self.pid)
+            except ProcessLookupError:  # reaped elsewhere meanwhile
+                return self.poll() or -1
+            try:  # readable once the child has ended
+                if not select.select([pidfd], [], [], timeout)[0]:
+                    raise subprocess.TimeoutExpired(self.args, timeout or 0.0)
+            finally:
+                os.close(pidfd)
+        code = self.poll()
+        assert code is not None
         return code
 
 
-def fork_module(module: str, argv: Sequence[str], log: IO[bytes],
-                env: Mapping[str, str]) -> ForkedProcess | None:
-    """Fork a child that runs ``module.cli(argv)`` in a session of its own, stdout and
-    stderr to ``log``, with ``env`` added to its environment; None if forking is not safe
-    here (see the module's docstring), and the caller starts a fresh interpreter."""
-    if not enabled() or module not in FORKABLE or module not in sys.modules or zenoh_running():
-        return None
-    cli = importlib.import_module(module).cli
+def fork_session(run: Callable[[], int], out_fd: int, argv: Sequence[str],
+                 env: Mapping[str, str] | None = None) -> int:
+    """Fork a child that runs ``run()`` as a fresh interpreter running ``argv`` would: in a
+    session of its own, stdin from /dev/null, stdout and stderr to ``out_fd``, ``env``
+    added to its environment, the default signal handlers, ``run()``'s result (or the
+    uncaught exception's: printed, 1; 130 for Ctrl-C) as its exit code. Returns the pid
+    once the child leads its own process group, as ``Popen(start_new_session=True)``
+    does: a stop sent to the group sooner would find none. The child never returns."""
     for stream in (sys.stdout, sys.stderr):  # nothing buffered here is written twice
         stream.flush()
     r, w = os.pipe()
     pid = os.fork()
-    if pid:  # as Popen(start_new_session=True), return once the child leads its own group:
-        os.close(w)  # a stop sent to the group before that would find none
-        os.read(r, 1)
+    if pid:
+        os.close(w)
+        os.read(r, 1)  # its setsid is done (or it died: EOF)
         os.close(r)
-        return ForkedProcess(pid, [sys.executable, "-m", module, *argv])
+        return pid
     code = 1
-    try:  # the child: from here on it never returns into the caller's stack
+    try:
         os.close(r)
         os.setsid()
         os.write(w, b".")
         os.close(w)
         null = os.open(os.devnull, os.O_RDONLY)
         os.dup2(null, 0)
-        os.dup2(log.fileno(), 1)
-        os.dup2(log.fileno(), 2)
-        os.environ.update(env)
+        os.dup2(out_fd, 1)
+        os.dup2(out_fd, 2)
+        os.environ.update(env or {})
         signal.signal(signal.SIGTERM, signal.SIG_DFL)  # as a fresh interpreter has them;
-        signal.signal(signal.SIGINT, signal.default_int_handler)  # cli installs its own
-        sys.argv = [module, *argv]
-        code = cli(list(argv))
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # run() installs its own
+        sys.argv = list(argv)
+        code = run()
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
     except BaseException:  # reported in the log, as a fresh interpreter would
@@ -136,3 +134,15 @@ def fork_module(module: str, argv: Sequence[str], log: IO[bytes],
             sys.stdout.flush()
             sys.stderr.flush()
         os._exit(code)
+
+
+def fork_module(module: str, argv: Sequence[str], log: IO[bytes],
+                env: Mapping[str, str]) -> ForkedProcess | None:
+    """Fork a child that runs ``module.cli(argv)`` (:func:`fork_session`), output to
+    ``log``; None if forking is not safe here (see the module's docstring), and the caller
+    starts a fresh interpreter."""
+    if not enabled() or module not in FORKABLE or module not in sys.modules or zenoh_running():
+        return None
+    cli = importlib.import_module(module).cli
+    pid = fork_session(lambda: cli(list(argv)), log.fileno(), [module, *argv], env)
+    return ForkedProcess(pid, [sys.executable, "-m", module, *argv])
