@@ -33,3 +33,12 @@ def run_with_timeline(cfg: Any, quiet: bool = True) -> dict[str, Any]:
     res = results_dict(cfg.run.robots, cfg.run.seed)
     res.update(evaluate_run(out))
     return res
+
+
+def hang_when_ready(cfg: Any, quiet: bool = True) -> dict[str, Any]:
+    """Say the run is going (a line into the FIFO ``RANT_TEST_READY`` names), then hang
+    until the runner stops it: a test waits on the line, not on a guess of the time."""
+    with open(os.environ["RANT_TEST_READY"], "w") as fifo:
+        fifo.write(f"{cfg.run.seed}\n")
+    threading.Event().wait()
+    raise AssertionError("unreachable")

@@ -135,7 +135,7 @@ def pause(pid: int, timeout: float = 30.0) -> None:
         if states and all(s in "tT" for s in states):
             return
         assert time.monotonic() < end, f"process {pid} did not stop in {timeout} s: {states}"
-        time.sleep(0.005)
+        time.sleep(0.005)  # sleep-ok: a stop has no event to wait on in a non-child
 
 
 def pid_alive(pid: int) -> bool:

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -81,10 +81,16 @@ def test_warm_runs_isolate_crashes_and_hangs(tmp_path: Path, tests_on_path: None
 
 
 def _wait_gone(pid: int, timeout: float) -> None:
-    end = time.monotonic() + timeout
-    while pid_alive(pid):
-        assert time.monotonic() < end, f"process {pid} still runs after {timeout} s"
-        time.sleep(0.05)
+    """Wait for ``pid`` to end (its pidfd turns readable; any process, not only a child)."""
+    try:
+        pidfd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        return  # gone already
+    try:
+        ended = select.select([pidfd], [], [], timeout)[0]
+    finally:
+        os.close(pidfd)
+    assert ended or not pid_alive(pid), f"process {pid} still runs after {timeout} s"
 
 
 def _hang_job(tmp_path: Path, server: Server) -> tuple[Path, Path]:
@@ -182,7 +188,7 @@ CTRL_C_SWEEP = """
 import sys
 from pathlib import Path
 from rant.experiments import WarmExecutor, grid, run_specs
-ex = WarmExecutor(run_fn="fake_missions:run", timeout_s=600.0)
+ex = WarmExecutor(run_fn="fake_missions:hang_when_ready", timeout_s=600.0)
 try:
     run_specs(grid("coordination", [4]), Path(sys.argv[1]), ex, jobs=2, progress=None)
 finally:
@@ -197,13 +203,21 @@ def test_ctrl_c_on_a_warm_sweep_stops_every_run_and_server(tmp_path: Path,
     (the servers, the workers they forked) is gone, none left holding the machine."""
     import psutil
 
-    sweep = subprocess.Popen([sys.executable, "-c", CTRL_C_SWEEP, str(tmp_path)], cwd=ROOT,
-                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    me = psutil.Process(sweep.pid)
-    end = time.monotonic() + 120
-    while len(family := me.children(recursive=True)) < 4:  # 2 servers, 2 workers
-        assert time.monotonic() < end, f"the sweep started {family}"
-        time.sleep(0.05)
+    fifo = tmp_path / "ready"
+    os.mkfifo(fifo)
+    ready = os.open(fifo, os.O_RDWR | os.O_NONBLOCK)  # read-write: no EOF between writers
+    sweep = subprocess.Popen([sys.executable, "-c", CTRL_C_SWEEP, str(tmp_path / "sweep")],
+                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True, env={**os.environ, "RANT_TEST_READY": str(fifo)})
+    said = b""
+    try:
+        while said.count(b"\n") < 2:  # each hanging run says so once it runs
+            assert select.select([ready], [], [], 120)[0], f"runs ready: {said!r}"
+            said += os.read(ready, 64)
+    finally:
+        os.close(ready)
+    family = psutil.Process(sweep.pid).children(recursive=True)
+    assert len(family) == 4, family  # 2 servers, the 2 workers they forked
     sweep.send_signal(signal.SIGINT)
     out, _ = sweep.communicate(timeout=120)
     assert "interrupted" in out and "returned" in out, out
