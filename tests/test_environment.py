@@ -333,6 +333,31 @@ def test_a_stale_world_leaves_a_finished_run_folder_alone(tmp_path: Path) -> Non
     assert "stale, writing nothing" in (tmp_path / "world.log").read_text()
 
 
+def test_the_world_journal_is_whole_before_its_token_goes_out(tmp_path: Path) -> None:
+    """Once a watcher sees the world alive it may judge the folder (stale or not, going or
+    not) by its files, so the world's truth journal and its header exist by then: the stale
+    world above once wrote the header after its resume (CI, stop 22)."""
+    from rant.net.transport import Node, make_config
+    from rant.testing.doubles import KinematicSim
+    from world.journal import JOURNAL
+    from world.process import WorldProcess
+
+    cfg = load_config(overrides=["run.robots=2", "run.run_id=jtoken"])
+    seen: list[int] = []
+    with Node(make_config(cfg.transport, [], [], "world")) as node:
+        declare = node.declare_alive
+
+        def watched(key: str) -> None:
+            seen.append((tmp_path / JOURNAL).stat().st_size)
+            declare(key)
+
+        node.declare_alive = watched  # type: ignore[method-assign]
+        world = WorldProcess(cfg, node, KinematicSim(cfg), tmp_path)
+        world.gate.close()
+        world.ticker.truth.abandon()
+    assert seen == [8]
+
+
 SIGNAL_AT_TOKEN = """
 import os, signal, sys
 from rant.core.config import config_from_toml

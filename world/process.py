@@ -42,7 +42,7 @@ JOIN, START, CMDS, DONE, OVER = range(5)  # phases of the world's reactor
 class WorldProcess:
     """The world's loop as a reactor: ``handle`` inbound samples, ``advance`` the tick."""
 
-    def __init__(self, cfg: Config, node: Node, sim: Sim) -> None:
+    def __init__(self, cfg: Config, node: Node, sim: Sim, journal_dir: Path | None = None) -> None:
         self.cfg, self.node, self.sim, self.n = cfg, node, sim, cfg.run.robots
         self.keys = k = Keys(run_id(cfg))
         self.codec, self.counters, self.roster = Codec(self.n), Counters(), Roster()
@@ -60,6 +60,8 @@ class WorldProcess:
                            (k.supervisor_done(), "sdone"), (k.ready_all(), "ready")):
             node.subscribe(key, topic)
         node.watch_alive(k.alive_any())
+        if journal_dir is not None:  # before the token: once a watcher sees the world alive,
+            self.ticker.truth.open_journal(journal_dir, self.n)  # it writes no file until a tick
         node.declare_alive(k.alive("world"))
 
     def handle(self, item: Inbound) -> None:
@@ -199,11 +201,10 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     sim = (sim_factory or default_sim)(cfg)
     with Node(make_config(cfg.transport, listen, connect, "world",
                           cfg.faults.stall_timeout_s)) as node, SignalHold() as hold:
-        proc = WorldProcess(cfg, node, sim)  # its liveliness token goes out in here: a
-        code = 0                             # signal is held until the try below
+        proc = WorldProcess(cfg, node, sim, out)  # its liveliness token goes out in here:
+        code = 0                                  # a signal is held until the try below
         try:
             hold.release()
-            proc.ticker.truth.open_journal(out, cfg.run.robots)
             proc.announce_stop(proc.run())
         except (KeyboardInterrupt, StartupError, SupervisorLostError) as exc:
             code = {KeyboardInterrupt: 130, StartupError: 3}.get(type(exc), 4)

@@ -87,8 +87,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
                                 cfg.faults.stall_timeout_s)) as session:
         nodes = [Node(session=session, poll=True, poll_step_s=cfg.clock.one_process_idle_s)
                  for _ in range(2 + len(groups))]
-        world = WorldProcess(cfg, nodes[0], sim)
-        world.ticker.truth.open_journal(out, cfg.run.robots)
+        world = WorldProcess(cfg, nodes[0], sim, out)
         sup = SupervisorProcess(cfg, nodes[1], judge)
         sup.inbox.journal = Journal(out)
         hosts = [AgentHost(cfg, g, n, {r: minds[r] for r in g})
