@@ -32,11 +32,13 @@ class TruthRecorder:
 
     def record(self, tick: int, live: list[int], poses: list[tuple[float, float, float]]) -> None:
         """Keep, journal and (every ``truth_period_ticks``) publish the live robots' poses."""
-        for r, pose in zip(live, poses, strict=True):
-            self.poses[:, r, tick] = pose
+        if poses:
+            self.poses[:, live, tick] = np.array(poses).T
         if self.journal is not None:
             self.journal.append(tick, self.poses[:, :, tick])
-        if tick % self.period == 0:
+        # Only the live viewer listens (rant.analysis.live): with nobody matched, a headless
+        # run or a sweep skips building and encoding a message no one would get.
+        if tick % self.period == 0 and self.pub.matching_status.matching:
             put(self.pub, "", Truth(tick=tick, robots=live, x=[p[0] for p in poses],
                                     y=[p[1] for p in poses], theta=[p[2] for p in poses]))
 

@@ -31,7 +31,6 @@ from rant.net.lifecycle import SignalHold, WorldGoneError, install_signal_handle
 from rant.net.livestats import LiveStats, live_stats
 from rant.net.reactor import Reactor
 from rant.net.transport import Node, make_config
-from supervisor.checkpoint import Journal
 from supervisor.environment import write_environment_state
 from supervisor.process import SupervisorProcess, default_judge
 from supervisor.process import finish as finish_supervisor
@@ -88,8 +87,11 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
         nodes = [Node(session=session, poll=True, poll_step_s=cfg.clock.one_process_idle_s)
                  for _ in range(2 + len(groups))]
         world = WorldProcess(cfg, nodes[0], sim, out)
+        # No supervisor checkpoint (journal, snapshots): it exists so that a supervisor
+        # restarted with --resume carries on, and here the supervisor shares the process
+        # with the world, so nothing outlives it to resume. The world's truth journal stays
+        # (a killed mission's trajectories are recovered from it). About 4 % of the tick.
         sup = SupervisorProcess(cfg, nodes[1], judge)
-        sup.inbox.journal = Journal(out)
         hosts = [AgentHost(cfg, g, n, {r: minds[r] for r in g})
                  for g, n in zip(groups, nodes[2:], strict=True)]
         try:
