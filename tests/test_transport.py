@@ -177,6 +177,24 @@ def test_publishers_are_declared_once_per_key_and_kind(pair: tuple[Node, Node]) 
     assert q is not p and a.publisher("t/p", remote_only=True) is q
 
 
+def test_matching_follows_a_remote_subscriber_as_it_comes_and_goes(
+        pair: tuple[Node, Node]) -> None:
+    """Node.matching: false with no subscriber, true once a peer's subscription reaches the
+    publisher's session, false again when it is undeclared (the world skips its TRUTH while
+    no viewer listens, so a missed change would starve a viewer or waste every tick)."""
+    a, b = pair
+    pub = a.publisher("t/m")
+    flag = a.matching(pub)
+    assert flag.matching is False
+    sub = b.session.declare_subscriber("t/*", lambda _s: None)
+    assert flag.changed.wait(10) and flag.matching is True
+    assert a.matching(pub).matching is True  # declared after the fact: the status as it is
+    flag.changed.clear()
+    sub.undeclare()
+    assert flag.changed.wait(10) and flag.matching is False
+    assert a.matching(pub).matching is False
+
+
 def test_liveliness_history_put_and_delete(pair: tuple[Node, Node]) -> None:
     """A token declared before the watch is reported (history); closing its session
     reports it gone."""

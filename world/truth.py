@@ -24,6 +24,7 @@ class TruthRecorder:
         self.period = cfg.world.truth_period_ticks
         self.poses = np.full((3, cfg.run.robots, total_ticks), np.nan)
         self.pub = node.publisher(key)
+        self.listened = node.matching(self.pub)
         self.journal: TruthJournal | None = None
 
     def open_journal(self, out: Path, robots: int) -> None:
@@ -32,13 +33,13 @@ class TruthRecorder:
 
     def record(self, tick: int, live: list[int], poses: list[tuple[float, float, float]]) -> None:
         """Keep, journal and (every ``truth_period_ticks``) publish the live robots' poses."""
-        if poses:
-            self.poses[:, live, tick] = np.array(poses).T
+        for r, pose in zip(live, poses, strict=True):
+            self.poses[:, r, tick] = pose
         if self.journal is not None:
             self.journal.append(tick, self.poses[:, :, tick])
         # Only the live viewer listens (rant.analysis.live): with nobody matched, a headless
         # run or a sweep skips building and encoding a message no one would get.
-        if tick % self.period == 0 and self.pub.matching_status.matching:
+        if tick % self.period == 0 and self.listened.matching:
             put(self.pub, "", Truth(tick=tick, robots=live, x=[p[0] for p in poses],
                                     y=[p[1] for p in poses], theta=[p[2] for p in poses]))
 

@@ -13,6 +13,7 @@ import json
 import math
 import queue
 import socket
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -134,6 +135,19 @@ def answer_query(query: zenoh.Query, key: str, payload: bytes) -> None:
         query.reply(key, payload)
 
 
+class Matching:
+    """A publisher's "a subscriber matches" flag, set from Zenoh's matching listener."""
+
+    def __init__(self) -> None:
+        self.matching = False
+        self.changed = threading.Event()  # set at every change, for whoever waits on one
+
+    def on_status(self, status: zenoh.MatchingStatus) -> None:
+        """The listener's callback (a Zenoh thread): a subscriber came or the last went."""
+        self.matching = status.matching
+        self.changed.set()
+
+
 class Node:
     """A process's presence on the network: one session, one inbox, declared publishers.
 
@@ -243,6 +257,17 @@ class Node:
                 allowed_destination=zenoh.Locality.REMOTE if remote_only else None)
             self._pubs[name] = pub
         return pub
+
+    def matching(self, pub: zenoh.Publisher) -> Matching:
+        """Whether any subscriber matches ``pub``, kept up to date by Zenoh as subscribers
+        come and go: reading it costs an attribute, where ``pub.matching_status`` asks the
+        session every time (about 12 us inside a run's tick)."""
+        flag = Matching()
+        self._subs.append(pub.declare_matching_listener(flag.on_status))  # undeclared at close
+        # What it is already. The stub calls matching_status a bool; it is a MatchingStatus.
+        status: Any = pub.matching_status
+        flag.matching = flag.matching or bool(status.matching)
+        return flag
 
     def next(self, timeout: float) -> Inbound | None:
         """The next inbound sample, or None after ``timeout`` seconds."""
