@@ -59,6 +59,46 @@ def count(n: Node, into: Counter[str], until: dict[str, int], timeout: float,
     return into
 
 
+def _numbered(n: Node, pumps: list[tuple[zenoh.Publisher, bytes]], own_key: str,
+              puts: int = 20, timeout: float = 10.0) -> dict[str, list[tuple[str, int]]]:
+    """Put numbered payloads on every pump until ``n`` has ``puts`` of them on both its
+    "own sensors" and "any sensors" subscriptions, from the first number both had (``n``'s
+    two subscriptions reach the publisher's session one after the other), then stop and
+    take every sample still on its way: by topic, (key, number) in arrival order. One link
+    delivers in order, so once the last put is in on both, nothing more is coming."""
+    got: dict[str, list[tuple[str, int]]] = {}
+    deadline, seq = Deadline(timeout), 0
+
+    def take(wait: float) -> None:
+        item = n.next(wait)
+        while item is not None:
+            got.setdefault(item.topic, []).append(
+                (item.key, int.from_bytes(item.payload[len(JUNK):], "little")))
+            item = n.next(0)
+
+    def since_both() -> int:
+        own, wild = got.get("own sensors", []), got.get("any sensors", [])
+        if not own or not wild:
+            return 0
+        return seq - max(own[0][1], wild[0][1])
+
+    while since_both() < puts:
+        if deadline.expired():
+            raise TimeoutError(f"waited {timeout} s for {puts} numbered puts on both, "
+                               f"have {({t: len(v) for t, v in got.items()})}")
+        for pub, payload in pumps:
+            pub.put(payload + seq.to_bytes(4, "little"))
+        seq += 1
+        take(min(0.05, deadline.left()))
+    last = seq - 1
+    while not all(got.get(t, [("", -1)])[-1][1] == last for t in ("own sensors", "any sensors")):
+        if deadline.expired():
+            raise TimeoutError(f"the last put ({last}) did not reach both: {got}")
+        take(min(0.05, deadline.left()))
+    assert got["own sensors"][-1][0] == own_key
+    return got
+
+
 def generate(out: Path, robots: int = 2, *extra: str) -> Path:
     assert security_main(["generate", "--robots", str(robots), "--out", str(out), *extra]) == 0
     return out
@@ -203,18 +243,19 @@ def test_world_listener_refuses_an_agent_truth_and_other_robots_keys(plain_dir: 
         obs.subscribe(k.truth(), "truth")
         pumps = [(world.publisher(key, remote_only=True), JUNK)
                  for key in (k.truth(), k.sensors(0), k.sensors(1))]
-        seen = count(agent, Counter(), {"own sensors": 20}, 10.0, pumps)
+        seen = _numbered(agent, pumps, k.sensors(1))
         assert count(obs, Counter(), {"truth": 20}, 10.0, pumps)["truth"] >= 20
-        # every sample that reached the agent was its own sensors (delivered to both its
-        # matching subscriptions), nothing of truth or of robot 0
-        assert seen["truth"] == seen["truth/**"] == seen["robot 0 sensors"] == 0
-        # A sample reaches the two matching subscriptions as two inbox items: let the
-        # twin of the last one arrive before comparing (no more puts from here on). The
-        # wildcard may have missed the first puts (each subscription reaches the world on
-        # its own, so one can be declared there later than the other), never held more:
-        # anything beyond the agent's own sensors on it would be robot 0's.
-        count(agent, seen, {"own sensors": seen["any sensors"]}, 5.0)
-        assert 0 < seen["any sensors"] <= seen["own sensors"]
+        # Nothing of truth or of robot 0 reached the agent, on any of its subscriptions.
+        assert not any(seen.get(t) for t in ("truth", "truth/**", "robot 0 sensors"))
+        assert {key for key, _ in seen["any sensors"]} == {k.sensors(1)}  # its own, only
+        # Each subscription reaches the world on its own, so the wildcard may begin later
+        # than the exact one; from the first put both have, both hold every put, once.
+        own = [n for _, n in seen["own sensors"]]
+        wild = [n for _, n in seen["any sensors"]]
+        first = max(own[0], wild[0])
+        assert [n for n in wild if n >= first] == [n for n in own if n >= first] == list(
+            range(first, own[-1] + 1))
+        assert own[-1] - first + 1 >= 20  # twenty puts that both subscriptions heard
         # forged puts first, then one allowed put: one link delivers in order, so when the
         # allowed one has arrived every forged one would have too
         for key in (k.cmd(0), k.stop(), k.tick(), k.supervisor_done(), k.ready("supervisor"),
