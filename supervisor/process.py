@@ -274,10 +274,14 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
     judge = (judge_factory or default_judge)(cfg)
     with Node(make_config(cfg.transport, listen, connect, "supervisor",
                           cfg.faults.stall_timeout_s)) as node, SignalHold() as hold:
+        # The journal opens (a fresh run's truncates) before the token goes out: a
+        # supervisor paused after its token may be replaced while it is silent, and on
+        # resuming it must not truncate its replacement's journal.
+        journal = Journal(out, append=resume)
         proc = SupervisorProcess(cfg, node, judge)  # token out in here: signals held
         if resume:
-            recovery.resume(proc, recover(out))
-        proc.inbox.journal = Journal(out, append=resume)
+            recovery.resume(proc, recover(out))  # replays with no journal: records exist
+        proc.inbox.journal = journal
         proc.guard = StaleGuard(out, generation, cfg.faults.stall_timeout_s)
         try:
             hold.release()

@@ -358,6 +358,30 @@ def test_the_world_journal_is_whole_before_its_token_goes_out(tmp_path: Path) ->
     assert seen == [8]
 
 
+def test_the_supervisor_journal_exists_before_its_token_goes_out(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The supervisor opens its journal (a fresh run's truncates) before its token: one
+    paused right after its token can be replaced while silent (supervisor restart), and
+    must not truncate the replacement's journal when it resumes."""
+    from rant.core.config import override
+    from rant.net.transport import Node
+    from supervisor import process as sp
+    from supervisor.checkpoint import JOURNAL
+
+    cfg = load_config(overrides=[override("run.out", str(tmp_path)), "run.robots=1",
+                                 "run.run_id=suptoken", "clock.startup_timeout_s=0"])
+    seen: list[bool] = []
+    declare = Node.declare_alive
+
+    def watched(self: Node, key: str) -> None:
+        seen.append((tmp_path / JOURNAL).exists())
+        declare(self, key)
+
+    monkeypatch.setattr(Node, "declare_alive", watched)
+    assert sp.main(cfg) == 4  # no world came: it timed out, after its token went out
+    assert seen == [True]
+
+
 SIGNAL_AT_TOKEN = """
 import os, signal, sys
 from rant.core.config import config_from_toml
