@@ -39,6 +39,12 @@ from rant.launch.launcher import resolve
 
 DEFAULT_SECONDS = {1: 60.0, 5: 60.0, 20: 30.0, 50: 20.0, 100: 10.0}
 DEFAULT_DEPLOYMENTS = "processes:1,processes:5,one-process:1,one-process:5"
+# Ticks of the same mission the floor's process runs untimed first. Its compiled kernels
+# (ray cast, filter steps) are compiled at their first calls when numba's on-disk cache has
+# none for this source tree (a fresh checkout or worktree), and the first floor of such a
+# tree paid that inside its timed loop (2026-12-18, N = 1: 0.58 ms a tick, 0.23-0.34 warm).
+# 250 ticks (8 s simulated) take the per-tick paths: GPS fixes, resampling.
+FLOOR_WARMUP_TICKS = 250
 
 
 def deployment_overrides(name: str) -> list[str]:
@@ -123,7 +129,9 @@ def run(robots: int, seconds: float, deployment: str, seed: int) -> dict[str, An
 def _floor(robots: int, seconds: float, seed: int) -> dict[str, Any]:
     from rant.testing.floor import run_floor  # imports the world (numba): not in the parent
 
-    f = run_floor(load_config(overrides=mission_overrides(robots, seconds, seed)))
+    cfg = load_config(overrides=mission_overrides(robots, seconds, seed))
+    run_floor(cfg, ticks=FLOOR_WARMUP_TICKS)  # untimed: compiles; a fresh floor is timed
+    f = run_floor(cfg)
     return {"robots": robots, "ticks": f.ticks, "ms_per_tick": f.ms_per_tick, "rtf": f.rtf,
             "split_ms": f.split_ms(), "hotspots_found": f.hotspots_found,
             "samples": f.samples}
