@@ -82,6 +82,14 @@ class AgentHost:
         for r in robots:
             node.declare_alive(k.alive("agent", r))
 
+    def _left_behind(self, world_tick: int) -> bool:
+        """True if the world's run has passed a tick some robot here has not stepped. In
+        lockstep the world cannot start tick t + 1 before every live robot stepped t, so a
+        live robot's next tick is never behind the world's; a READY sent while live anyway
+        (another clock mode) is ignored by the world."""
+        return world_tick >= 0 and any(c.ticks is not None and world_tick > c.ticks
+                                       for c in self.cores.values())
+
     def handle(self, item: Inbound) -> None:
         """Route one inbound sample to its robot's core or the join handshake."""
         topic, _, robot = item.topic.partition("/")
@@ -105,6 +113,13 @@ class AgentHost:
                     raise ConfigMismatchError(self._mismatch())
                 if msg.role == "world":
                     self.heard_world = True
+                    if not self.need_ready and self._left_behind(msg.tick):
+                        # The world is past a tick we have not stepped, so we are not in its
+                        # run: a SENSORS sent to this robot's previous process (the world
+                        # had not yet seen it go) passed for our admission. Ask to rejoin.
+                        log.warning("robot %s: the world is at tick %d without us; asking "
+                                    "to rejoin", ",".join(map(str, self.cores)), msg.tick)
+                        self.need_ready = True
                 else:
                     self.heard_supervisor = True
                 now = time.monotonic()

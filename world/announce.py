@@ -28,11 +28,11 @@ class Announcer:
         self.next_hello = 0.0
         self.next_progress = 0.0
 
-    def hello(self, now: float, running: bool) -> None:
-        """HELLO if its period has passed."""
+    def hello(self, now: float, running: bool, tick: int = -1) -> None:
+        """HELLO if its period has passed; ``tick``: the world's tick while running."""
         if now >= self.next_hello:
             put(self.pub_hello, "", Hello(role="world", robots=self.robots,
-                                            config=self.digest))
+                                            config=self.digest, tick=tick if running else -1))
             self.next_hello = now + (self.clock.rejoin_hello_period_s if running
                                      else self.clock.hello_period_s)
 

@@ -135,7 +135,7 @@ class WorldProcess:
             if self.roster.pending:
                 self._admit()
             now = time.monotonic()
-            self.say.hello(now, running=True)
+            self.say.hello(now, running=True, tick=self.ticker.tick)
             self.say.progress(now, self.ticker.tick, self.ticker.total_ticks, len(self.roster.live),
                               self.ticker.hotspots)
             self.phase = OVER if self.stop_reason else START
@@ -158,7 +158,7 @@ class WorldProcess:
             self.say.hello(time.monotonic(), running=False)
         elif self.phase in (CMDS, DONE):
             if not self.sup.alive or self.sup.need_resync:
-                self.say.hello(time.monotonic(), running=True)
+                self.say.hello(time.monotonic(), running=True, tick=self.ticker.tick)
             if timed_out and self.stall.expired():
                 log.warning("tick %d: still waiting for robots %s, supervisor done=%s",
                             self.barrier.tick, self.barrier.waiting_for(),

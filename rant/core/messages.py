@@ -90,6 +90,9 @@ class Hello(_Msg, tag="HELLO", frozen=True):
     role: Literal["world", "supervisor"]
     robots: Count
     config: Digest = ""  # digest of the sender's shared config keys (the handshake's check)
+    # The world's tick once its run is going (-1 before): a live agent has always stepped up
+    # to it, so one that has not is out of the run and asks to rejoin (agent.process).
+    tick: Annotated[int, Meta(ge=-1, le=2**40)] = -1
 
 
 class Ready(_Msg, tag="READY", frozen=True):
