@@ -248,12 +248,12 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
             log.error("robot %s: error: %s", name, exc)
             code = 2
         finally:
-            stale = sealed_since(out, born)
-            if stale:  # resumed after the run was finished without it
-                log.warning("robot %s: the run folder %s was finished while this agent was "
-                            "silent: stale, writing nothing", name, out)
-            elif code != 2:  # a refused agent was never in the run: its files would be noise
-                with SignalHold():  # a stop now would cut the files it is writing
+            with SignalHold():  # from the check to the last file: a stop now would cut them
+                stale = sealed_since(out, born)
+                if stale:  # resumed after the run was finished without it
+                    log.warning("robot %s: the run folder %s was finished while this agent "
+                                "was silent: stale, writing nothing", name, out)
+                elif code != 2:  # a refused agent was never in the run: files would be noise
                     finish(host, minds, out, time.monotonic() - t0)
             if code in (0, 130) and not stale:  # the world is there (or may be): the run
                 deliver(host, out)              # folder is its

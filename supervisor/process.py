@@ -295,16 +295,19 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
             log.warning("%s", exc)
             code = EXIT_SUPERSEDED
         finally:
-            if proc.guard.superseded():  # its outputs are the newer supervisor's to write
-                code = EXIT_SUPERSEDED
-                proc.inbox.journal.close()
-            elif sealed_since(out, born):  # the run was finished while this one was silent
-                log.warning("the run folder %s was finished while this supervisor was "
-                            "silent: stale, writing nothing", out)
-                proc.inbox.journal.close()
-            else:
-                with SignalHold():  # a stop now (the launcher's, the world gone) would cut
-                    finish(proc, out, time.monotonic() - t0)  # the files it is writing
+            # Signals held from here to the last file: a stop now (the launcher's, once the
+            # world is gone) raised in the checks below once and the outputs were never
+            # written (tests/test_faults.py's world death, 1 run in 10 beside a CPU hog).
+            with SignalHold():
+                if proc.guard.superseded():  # its outputs are the newer supervisor's
+                    code = EXIT_SUPERSEDED
+                    proc.inbox.journal.close()
+                elif sealed_since(out, born):  # the run was finished while it was silent
+                    log.warning("the run folder %s was finished while this supervisor was "
+                                "silent: stale, writing nothing", out)
+                    proc.inbox.journal.close()
+                else:
+                    finish(proc, out, time.monotonic() - t0)
     return code
 
 

@@ -423,27 +423,36 @@ from rant.net.lifecycle import install_signal_handlers
 import supervisor.process as sp
 import supervisor.referee as ref
 
-saved = ref.Referee.save
+saved, sealed = ref.Referee.save, sp.sealed_since
 def save_under_a_second_signal(self, out):  # the launcher's SIGTERM lands mid-write
     os.kill(os.getpid(), signal.SIGTERM)
     saved(self, out)
-ref.Referee.save = save_under_a_second_signal
+def seal_check_under_a_second_signal(out, born):  # ... or as it checks the folder first
+    os.kill(os.getpid(), signal.SIGTERM)
+    return sealed(out, born)
+if sys.argv[3] == "write":
+    ref.Referee.save = save_under_a_second_signal
+else:
+    sp.sealed_since = seal_check_under_a_second_signal
 install_signal_handlers()
 cfg = config_from_toml(open(sys.argv[1]).read())
 sys.exit(sp.main(cfg, connect=[sys.argv[2]]))
 """
 
 
+@pytest.mark.parametrize("where", ["write", "seal check"])
 def test_a_signal_while_the_supervisor_writes_its_outputs_does_not_cut_them(
-        tmp_path: Path) -> None:
-    """Stopped (SIGTERM) and then signalled again while it writes maps.npz, as when the
-    world dies and the launcher stops everyone at once: the files come out whole."""
+        tmp_path: Path, where: str) -> None:
+    """Stopped (SIGTERM) and then signalled again while it writes maps.npz, or while it
+    checks the folder just before (the world's death test once lost every output so, 1 run
+    in 10 beside a CPU hog), as when the world dies and the launcher stops everyone at
+    once: the files come out whole."""
     import numpy as np
 
     out, obs = _one_robot_folder(tmp_path, "signalwrite")
     try:
         sup = subprocess.Popen([sys.executable, "-c", SIGNAL_WHILE_WRITING,
-                                str(out / "config.toml"), obs.endpoint], cwd=ROOT,
+                                str(out / "config.toml"), obs.endpoint, where], cwd=ROOT,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         obs.wait_alive("supervisor/0", True, timeout=120)
         sup.send_signal(signal.SIGTERM)

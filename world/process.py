@@ -212,13 +212,15 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
                 log.error("%s", exc)
             proc.announce_stop("interrupted")
         finally:
-            if sealed_since(out, born):  # resumed after the run was finished without it
-                log.warning("the run folder %s was finished while this world was silent: "
-                            "stale, writing nothing", out)
-                proc.ticker.truth.abandon()
-            else:
-                with SignalHold():  # a stop now would cut the files it is writing; the
-                    finish(proc, out, time.monotonic() - t0)  # wait below may be cut
+            with SignalHold():  # from the check to the last file: a stop now would cut them
+                stale = sealed_since(out, born)  # resumed after the run was finished
+                if stale:
+                    log.warning("the run folder %s was finished while this world was "
+                                "silent: stale, writing nothing", out)
+                    proc.ticker.truth.abandon()
+                else:
+                    finish(proc, out, time.monotonic() - t0)
+            if not stale:  # the wait below may be cut
                 try:
                     linger(proc, cfg.faults.stop_linger_s)
                 except KeyboardInterrupt:
