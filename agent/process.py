@@ -24,7 +24,7 @@ from rant.core.config import Config, ConfigError, config_diff, config_digest, co
 from rant.core.contract import Mind
 from rant.core.keys import Keys
 from rant.core.messages import Codec, EnvState, Hello, Ready, Sensors, Stop
-from rant.net.lifecycle import SignalHold, WorldGoneError, run_dir, run_id, sealed_since
+from rant.net.lifecycle import SignalHold, WorldGoneError, left_stale, run_dir, run_id
 from rant.net.livestats import live_stats
 from rant.net.outputs import collect, send
 from rant.net.radio import put, write_stats
@@ -249,11 +249,9 @@ def main(cfg: Config, robot: int | Sequence[int], listen: Sequence[str] = (),
             code = 2
         finally:
             with SignalHold():  # from the check to the last file: a stop now would cut them
-                stale = sealed_since(out, born)
-                if stale:  # resumed after the run was finished without it
-                    log.warning("robot %s: the run folder %s was finished while this agent "
-                                "was silent: stale, writing nothing", name, out)
-                elif code != 2:  # a refused agent was never in the run: files would be noise
+                # resumed after the run was finished without it?
+                stale = left_stale(out, born, log, "agent", f"robot {name}: ")
+                if not stale and code != 2:  # a refused agent was never in the run
                     finish(host, minds, out, time.monotonic() - t0)
             if code in (0, 130) and not stale:  # the world is there (or may be): the run
                 deliver(host, out)              # folder is its

@@ -26,9 +26,9 @@ from rant.net.lifecycle import (
     SignalHold,
     WorldGoneError,
     begin_loop,
+    left_stale,
     run_dir,
     run_id,
-    sealed_since,
 )
 from rant.net.livestats import live_stats
 from rant.net.radio import Counters, Radio, counted, write_stats
@@ -302,9 +302,7 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
                 if proc.guard.superseded():  # its outputs are the newer supervisor's
                     code = EXIT_SUPERSEDED
                     proc.inbox.journal.close()
-                elif sealed_since(out, born):  # the run was finished while it was silent
-                    log.warning("the run folder %s was finished while this supervisor was "
-                                "silent: stale, writing nothing", out)
+                elif left_stale(out, born, log, "supervisor"):  # finished while it was silent
                     proc.inbox.journal.close()
                 else:
                     finish(proc, out, time.monotonic() - t0)

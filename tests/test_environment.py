@@ -420,10 +420,11 @@ SIGNAL_WHILE_WRITING = """
 import os, signal, sys
 from rant.core.config import config_from_toml
 from rant.net.lifecycle import install_signal_handlers
+import rant.net.lifecycle as lc
 import supervisor.process as sp
 import supervisor.referee as ref
 
-saved, sealed = ref.Referee.save, sp.sealed_since
+saved, sealed = ref.Referee.save, lc.sealed_since
 def save_under_a_second_signal(self, out):  # the launcher's SIGTERM lands mid-write
     os.kill(os.getpid(), signal.SIGTERM)
     saved(self, out)
@@ -433,7 +434,7 @@ def seal_check_under_a_second_signal(out, born):  # ... or as it checks the fold
 if sys.argv[3] == "write":
     ref.Referee.save = save_under_a_second_signal
 else:
-    sp.sealed_since = seal_check_under_a_second_signal
+    lc.sealed_since = seal_check_under_a_second_signal  # what lc.left_stale calls
 install_signal_handlers()
 cfg = config_from_toml(open(sys.argv[1]).read())
 sys.exit(sp.main(cfg, connect=[sys.argv[2]]))

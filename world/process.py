@@ -23,7 +23,7 @@ from rant.core.keys import Keys
 from rant.core.messages import Codec, Ready, SupervisorDone
 from rant.core.messages import WheelCmd as Cmd
 from rant.net.barrier import Barrier
-from rant.net.lifecycle import SignalHold, begin_loop, run_dir, run_id, run_path, sealed_since
+from rant.net.lifecycle import SignalHold, begin_loop, left_stale, run_dir, run_id, run_path
 from rant.net.livestats import live_stats
 from rant.net.radio import Counters, write_stats
 from rant.net.reactor import serve
@@ -213,10 +213,8 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = (),
             proc.announce_stop("interrupted")
         finally:
             with SignalHold():  # from the check to the last file: a stop now would cut them
-                stale = sealed_since(out, born)  # resumed after the run was finished
+                stale = left_stale(out, born, log, "world")  # resumed after the run ended
                 if stale:
-                    log.warning("the run folder %s was finished while this world was "
-                                "silent: stale, writing nothing", out)
                     proc.ticker.truth.abandon()
                 else:
                     finish(proc, out, time.monotonic() - t0)

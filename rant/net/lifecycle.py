@@ -4,6 +4,7 @@ tick loop's start (heap frozen, CPU marked); the error of a process that lost it
 from __future__ import annotations
 
 import gc
+import logging
 import resource
 import signal
 import threading
@@ -115,6 +116,17 @@ def sealed_since(out: Path, born_wall: float) -> bool:
         return (out / RESULTS).stat().st_mtime >= born_wall
     except OSError:
         return False
+
+
+def left_stale(out: Path, born_wall: float, log: logging.Logger, who: str,
+               prefix: str = "") -> bool:
+    """:func:`sealed_since`, and if so the process's warning that it writes nothing there:
+    the check every role makes before its outputs (``who``: "world", "agent", ...)."""
+    if not sealed_since(out, born_wall):
+        return False
+    log.warning("%sthe run folder %s was finished while this %s was silent: stale, "
+                "writing nothing", prefix, out, who)
+    return True
 
 
 _loop_cpu0: list[float] = []  # CPU seconds when this process's tick loop began, once
