@@ -28,12 +28,13 @@ class Announcer:
         self.next_hello = 0.0
         self.next_progress = 0.0
 
-    def hello(self, now: float, running: bool, tick: int = -1) -> None:
-        """HELLO if its period has passed; ``tick``: the world's tick while running."""
+    def hello(self, now: float, tick: int = -1) -> None:
+        """HELLO if its period has passed; ``tick``: the world's tick once its run is going
+        (then hellos are only for rejoiners, at the slower period), -1 while joining."""
         if now >= self.next_hello:
             put(self.pub_hello, "", Hello(role="world", robots=self.robots,
-                                            config=self.digest, tick=tick if running else -1))
-            self.next_hello = now + (self.clock.rejoin_hello_period_s if running
+                                            config=self.digest, tick=tick))
+            self.next_hello = now + (self.clock.rejoin_hello_period_s if tick >= 0
                                      else self.clock.hello_period_s)
 
     def progress(self, now: float, tick: int, total: int, live: int, hotspots: int) -> None:

@@ -135,7 +135,7 @@ class WorldProcess:
             if self.roster.pending:
                 self._admit()
             now = time.monotonic()
-            self.say.hello(now, running=True, tick=self.ticker.tick)
+            self.say.hello(now, tick=self.ticker.tick)
             self.say.progress(now, self.ticker.tick, self.ticker.total_ticks, len(self.roster.live),
                               self.ticker.hotspots)
             self.phase = OVER if self.stop_reason else START
@@ -155,10 +155,10 @@ class WorldProcess:
         if self.phase == JOIN:
             if self.joining.expired():
                 raise self.gate.startup_error(self.n, self.roster.pending, self.sup.ready)
-            self.say.hello(time.monotonic(), running=False)
+            self.say.hello(time.monotonic())
         elif self.phase in (CMDS, DONE):
             if not self.sup.alive or self.sup.need_resync:
-                self.say.hello(time.monotonic(), running=True, tick=self.ticker.tick)
+                self.say.hello(time.monotonic(), tick=self.ticker.tick)
             if timed_out and self.stall.expired():
                 log.warning("tick %d: still waiting for robots %s, supervisor done=%s",
                             self.barrier.tick, self.barrier.waiting_for(),
