@@ -185,6 +185,73 @@ def test_live_scene_draws_what_the_recording_draws(tmp_path: Path, order: str) -
     assert done.returncode == 0, done.stdout + done.stderr
 
 
+class _ScriptedFeed:
+    """A feed whose every poll hands out the next step of a script: (messages, tokens)."""
+
+    def __init__(self, steps: list[tuple[list[object], list[tuple[str, str, bool]]]]) -> None:
+        self.steps = steps
+        self.polls = 0
+
+    def poll(self) -> list[object]:
+        self.polls += 1
+        return self.steps[self.polls - 1][0] if self.polls <= len(self.steps) else []
+
+    def tokens(self) -> list[tuple[str, str, bool]]:
+        return self.steps[self.polls - 1][1] if self.polls <= len(self.steps) else []
+
+
+class _Events:
+    """What observe asks of a scene: the events it logs, with their ticks."""
+
+    def __init__(self) -> None:
+        self.latest_truth = 40
+        self.events: list[tuple[int, str]] = []
+
+    def take(self, msg: object) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+    def alive(self, robot: int, alive: bool, tick: int | None = None) -> None:
+        self.events.append((tick if tick is not None else -1,
+                            f"robot {robot} {'joined' if alive else 'lost'}"))
+
+
+_LEAVING = [("agent", "0", False), ("agent", "1", False), ("world", "0", False)]
+
+
+def test_a_stop_overtaken_by_the_tokens_of_those_leaving_still_ends_the_run() -> None:
+    """The agents' and the world's tokens come over other links than STOP and can be seen
+    first (a clean clone's suite once logged two lost robots and 'the world is gone' for a
+    run that ended on its time limit): STOP still says why the run ended, and no robot that
+    left after it is called lost."""
+    import threading
+
+    cfg = load_config(overrides=["run.robots=2"])
+    feed = _ScriptedFeed([([], _LEAVING), ([], []), ([m.Stop(tick=300, reason="time_limit")],
+                                                     [])])
+    scene_ = _Events()
+    ended = live.observe(cfg, feed, scene_, threading.Event(), grace_s=60.0)  # type: ignore[arg-type]
+    assert ended == "stop at tick 300: time_limit"
+    assert scene_.events == []
+
+
+def test_without_a_stop_the_losses_and_the_worlds_end_are_told() -> None:
+    """With no STOP the held token changes count: each robot lost at the tick it was seen
+    at, a robot that came back as joined, then the world's end."""
+    import threading
+
+    cfg = load_config(overrides=["run.robots=2"])
+    feed = _ScriptedFeed([([], [("agent", "1", False)]), ([], [("agent", "1", True)]),
+                          ([], _LEAVING)])
+    scene_ = _Events()
+    ended = live.observe(cfg, feed, scene_, threading.Event(), grace_s=0.0)  # type: ignore[arg-type]
+    assert ended == "the world is gone"
+    assert scene_.events == [(40, "robot 1 lost"), (40, "robot 1 joined"),
+                             (40, "robot 0 lost"), (40, "robot 1 lost")]
+
+
 # ------------------------------------------------------------------ serving, flags
 
 

@@ -69,6 +69,9 @@ RING_CAPACITY = 50_000  # samples per subscription held while the observer catch
 TRUTH_KEEP_TICKS = 4096  # ticks of truth kept to match telemetry that arrives later
 SERVE_WAIT_S = 20.0  # s (wall) ; how long the rerun server may take to listen
 DRAIN_AFTER_STOP_S = 0.5  # s (wall) ; last samples still in flight when STOP arrives
+# s (wall) ; how long a token's change waits for a STOP that it may have overtaken (agents
+# leave after STOP; their tokens come over their own links, STOP over the world's)
+LATE_STOP_S = 1.0
 RADIO_SERIES: dict[type, str] = {  # message type -> its cumulative counter in the recording
     SampleRequest: "radio/up/sample_request", Bullseye: "radio/up/bullseye",
     Telemetry: "radio/up/telemetry", SampleResponse: "radio/down/sample_response",
@@ -178,9 +181,10 @@ class LiveScene:
         self.scene.set_time(self.rec, tick, self.period)
         self.rec.log("events", self.rr.TextLog(text, level=level))
 
-    def alive(self, robot: int, alive: bool) -> None:
-        """An agent's liveliness token came or went: lost and rejoined robots as events."""
-        tick = max(self.latest_truth, 0)
+    def alive(self, robot: int, alive: bool, tick: int | None = None) -> None:
+        """An agent's liveliness token came or went (at ``tick``, default the newest truth's):
+        lost and rejoined robots as events."""
+        tick = max(self.latest_truth, 0) if tick is None else tick
         if not alive and robot not in self.lost:
             self.lost.add(robot)
             self._event(tick, f"robot {robot} lost", "WARN")
@@ -450,31 +454,48 @@ class Feed:
             sub.undeclare()
 
 
-def observe(cfg: Config, feed: Feed, live: LiveScene, halt: threading.Event) -> str:
+def observe(cfg: Config, feed: Feed, live: LiveScene, halt: threading.Event,
+            grace_s: float = LATE_STOP_S) -> str:
     """Poll the feed and draw until STOP, the world's token goes or ``halt`` is set (a
-    signal); why the run ended. What the rings hold is drawn in every case."""
+    signal); why the run ended. What the rings hold is drawn in every case.
+
+    Tokens and STOP come over different links (each agent dials the observer), so the
+    tokens of agents leaving after STOP, and even the world's, can overtake it: a token
+    change waits ``grace_s`` for a STOP before it counts (a lost robot's event keeps the
+    tick it was seen at), and after STOP every agent leaves, which is no loss."""
     from rant.net.transport import Deadline
 
     ended: str | None = None
     flush = Deadline(FLUSH_PERIOD_S)
+    world_gone: Deadline | None = None  # the world's token went: its STOP may still come
+    tokens: deque[tuple[Deadline, int, bool, int]] = deque()  # agents' changes on hold
     while ended is None:
         stopping = halt.is_set()  # read before the poll: what came before it is drawn
         for msg in feed.poll():
             live.take(msg)
             if isinstance(msg, Stop) and ended is None:
                 ended = f"stop at tick {msg.tick}: {msg.reason}"
-        for role, ident, alive in feed.tokens():
-            if role == "world" and not alive and ended is None:
+                tokens.clear()
+        if ended is None:
+            for role, ident, alive in feed.tokens():
+                if role == "world" and not alive and world_gone is None:
+                    world_gone = Deadline(grace_s)
+                elif role == "agent" and ident.isdigit() and int(ident) < cfg.run.robots:
+                    tokens.append((Deadline(grace_s), int(ident), alive,
+                                   max(live.latest_truth, 0)))
+            over = world_gone is not None and world_gone.expired()
+            while tokens and (over or stopping or tokens[0][0].expired()):
+                _, robot, alive, tick = tokens.popleft()
+                live.alive(robot, alive, tick)
+            if over:
                 ended = "the world is gone"
-            elif (role == "agent" and ident.isdigit() and int(ident) < cfg.run.robots
-                  and ended is None):  # after STOP every agent leaves: not a loss
-                live.alive(int(ident), alive)
-        if stopping and ended is None:
-            ended = "observer stopped by a signal"
+            elif stopping:
+                ended = "observer stopped by a signal"
         if flush.expired():
             live.flush()
             flush = Deadline(FLUSH_PERIOD_S)
-        halt.wait(POLL_S)  # pacing a poll of ring buffers: nothing waits on us
+        if ended is None:
+            halt.wait(POLL_S)  # pacing a poll of ring buffers: nothing waits on us
     last = Deadline(0.0 if halt.is_set() else DRAIN_AFTER_STOP_S)  # samples still in flight
     while True:
         for msg in feed.poll():
