@@ -60,8 +60,13 @@ class AgentHost:
         self.heard_world = False
         self.heard_supervisor = False
         self.stop: Stop | None = None
-        self.world_alive = True
+        self.world_alive = True  # by its token and, once seen up, this process's link to it
         self.world_lost: Deadline | None = None
+        self.token_alive = True
+        self.world_zid = ""  # the world's session, as its HELLO names it
+        self.world_linked = False  # its link was seen up: from then on it is watched
+        self.link_down = False
+        self.next_link_check = 0.0
         self.need_ready = True  # answer hellos with READY until the world admits us
         self.next_ready = 0.0
         self.startup = Deadline(cfg.clock.startup_timeout_s)
@@ -113,6 +118,7 @@ class AgentHost:
                     raise ConfigMismatchError(self._mismatch())
                 if msg.role == "world":
                     self.heard_world = True
+                    self.world_zid = msg.zid
                     if not self.need_ready and self._left_behind(msg.tick):
                         # The world is past a tick we have not stepped, so we are not in its
                         # run: a SENSORS sent to this robot's previous process (the world
@@ -140,15 +146,35 @@ class AgentHost:
             if isinstance(msg, Stop):
                 self.stop = msg
         elif topic == "alive":
-            self.world_alive = item.alive
-            if item.alive:
-                self.world_lost = None
-            elif self.world_lost is None:
-                self.need_ready = True  # the world will have dropped us: ask to rejoin
-                # Gone for good, or we are cut off: wait for the link to come back.
-                self.world_lost = Deadline(self.cfg.faults.reconnect_timeout_s)
-                log.warning("lost the world; waiting up to %.0f s for it to come back",
-                            self.cfg.faults.reconnect_timeout_s)
+            self.token_alive = item.alive
+            self._world_is(item.alive and not self.link_down, "its token went")
+
+    def _world_is(self, alive: bool, why: str) -> None:
+        """The world is there again, or gone (``why``): then wait for it to come back."""
+        self.world_alive = alive
+        if alive:
+            self.world_lost = None
+        elif self.world_lost is None:
+            self.need_ready = True  # the world will have dropped us: ask to rejoin
+            # Gone for good, or we are cut off: wait for the link to come back.
+            self.world_lost = Deadline(self.cfg.faults.reconnect_timeout_s)
+            log.warning("lost the world (%s); waiting up to %.0f s for it to come back", why,
+                        self.cfg.faults.reconnect_timeout_s)
+
+    def check_link(self) -> None:
+        """Is this process's own link to the world (the session its HELLO names) up?
+
+        The world's token can also reach us through a third peer, whose copy may outlive
+        the world (docs/runtime.md, "A world's token held by a third peer"): then no DELETE
+        comes, and the closed link is what tells. Only a link once seen up is watched: with
+        a router between the two, or one session for every role, there is none."""
+        if not self.world_zid:
+            return
+        up = self.node.linked_to(self.world_zid)
+        self.world_linked = self.world_linked or up
+        if self.world_linked and up == self.link_down:
+            self.link_down = not up
+            self._world_is(up and self.token_alive, "its link closed")
 
     def _mismatch(self) -> str:
         """Why the world's config digest is not ours, naming the differing keys if the
@@ -179,7 +205,12 @@ class AgentHost:
         return stepped
 
     def idle(self, timed_out: bool) -> None:
-        """Timers: the world's loss past ``faults.reconnect_timeout_s``, the startup timeout."""
+        """Timers: the world's link (``clock.link_check_s``), the world's loss past
+        ``faults.reconnect_timeout_s``, the startup timeout."""
+        now = time.monotonic()
+        if now >= self.next_link_check:
+            self.next_link_check = now + self.cfg.clock.link_check_s
+            self.check_link()
         if self.world_lost is not None and self.world_lost.expired():
             raise WorldGoneError("world disappeared")
         if all(c.ticks is None for c in self.cores.values()):
@@ -286,6 +317,7 @@ def deliver(host: AgentHost, out: Path) -> None:
         for item in host.node.drain():
             if item.topic == "alive":
                 host.handle(item)
+        host.check_link()
         return None if host.world_alive else "the world has left"
 
     end = time.monotonic() + cfg.faults.outputs_timeout_s

@@ -22,6 +22,7 @@ class Announcer:
         self.clock = cfg.clock
         self.robots = cfg.run.robots
         self.digest = config_digest(cfg)  # agents compare it with their own (handshake check)
+        self.zid = node.zid  # agents linked to the world watch that link (agent.process)
         self.pub_hello = node.publisher(keys.hello("world"))
         self.pub_progress = node.publisher(keys.progress())
         self.pub_stop = node.publisher(keys.stop(), express=True)
@@ -33,7 +34,7 @@ class Announcer:
         (then hellos are only for rejoiners, at the slower period), -1 while joining."""
         if now >= self.next_hello:
             put(self.pub_hello, "", Hello(role="world", robots=self.robots,
-                                            config=self.digest, tick=tick))
+                                            config=self.digest, tick=tick, zid=self.zid))
             self.next_hello = now + (self.clock.rejoin_hello_period_s if tick >= 0
                                      else self.clock.hello_period_s)
 

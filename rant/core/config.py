@@ -62,6 +62,7 @@ class ClockSection:
     rejoin_hello_period_s: float
     ready_repeat_s: float
     progress_period_s: float
+    link_check_s: float
     poll_s: float
     world_poll_s: float
     launcher_poll_s: float
@@ -583,7 +584,8 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
         fail("clock.period_s", "must be positive")
     if cfg.clock.realtime_factor <= 0:
         fail("clock.realtime_factor", "must be positive")
-    for key in ("rejoin_hello_period_s", "ready_repeat_s", "progress_period_s", "poll_s",
+    for key in ("rejoin_hello_period_s", "ready_repeat_s", "progress_period_s", "link_check_s",
+                "poll_s",
                 "world_poll_s", "launcher_poll_s", "progress_line_s", "config_query_s",
                 "join_notice_s", "outputs_query_s", "outputs_poll_s"):
         if getattr(cfg.clock, key) <= 0:
@@ -662,7 +664,8 @@ PER_PROCESS_KEYS = frozenset({
     "transport.*",
     "clock.startup_timeout_s", "clock.message_timeout_s", "clock.hello_period_s",
     "clock.rejoin_hello_period_s", "clock.ready_repeat_s", "clock.progress_period_s",
-    "clock.poll_s", "clock.world_poll_s", "clock.launcher_poll_s", "clock.progress_line_s",
+    "clock.link_check_s", "clock.poll_s", "clock.world_poll_s", "clock.launcher_poll_s",
+    "clock.progress_line_s",
     "clock.one_process_idle_s", "clock.config_query_s", "clock.join_notice_s",
     "clock.outputs_query_s", "clock.outputs_poll_s",
     "clock.live_stats_s",

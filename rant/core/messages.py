@@ -93,6 +93,9 @@ class Hello(_Msg, tag="HELLO", frozen=True):
     # The world's tick once its run is going (-1 before): a live agent has always stepped up
     # to it, so one that has not is out of the run and asks to rejoin (agent.process).
     tick: Annotated[int, Meta(ge=-1, le=2**40)] = -1
+    # The sender's Zenoh session id (hex; "" if not told): a receiver linked to it directly
+    # sees from its own links when it goes, where a liveliness DELETE can fail to come.
+    zid: Annotated[str, Meta(max_length=32, pattern="^[0-9a-f]*$")] = ""
 
 
 class Ready(_Msg, tag="READY", frozen=True):

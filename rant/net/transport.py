@@ -238,6 +238,20 @@ class Node:
         self._subs.append(
             self.session.liveliness().declare_subscriber(key, on_token, history=True))
 
+    @property
+    def zid(self) -> str:
+        """This session's Zenoh id (hex), as :meth:`linked_to` and HELLO spell it."""
+        return str(self.session.info.zid())
+
+    def linked_to(self, zid: str) -> bool:
+        """True while this session has a transport of its own to peer ``zid``.
+
+        A peer's liveliness token can reach a session through a third peer as well as
+        over its own link (Zenoh 1.10, peer mode), and then its DELETE can fail to come
+        when the peer dies: the third peer's copy outlives it (docs/runtime.md, "A world's
+        token held by a third peer"). A direct link closing is what this sees instead."""
+        return any(str(z) == zid for z in self.session.info.peers_zid())
+
     def declare_alive(self, key: str) -> None:
         """Declare this process's liveliness token."""
         self._tokens.append(self.session.liveliness().declare_token(key))
