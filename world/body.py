@@ -17,6 +17,8 @@ import numpy as np
 import pymunk
 
 from rant.core.config import RobotSection, Weather
+from world.drivekernel import drive_tick
+from world.terrain import TerrainField
 
 
 class DiffDrive:
@@ -44,6 +46,9 @@ class DiffDrive:
         ramp = self.max_dw * np.arange(1, substeps + 1, dtype=float)[:, None, None]
         self._ramp = ramp
         self._neg_ramp = -ramp
+        self._ramp_1d = np.ascontiguousarray(ramp[:, 0, 0])  # the same products, for advance
+        self._v = np.empty(n)
+        self._w = np.empty(n)
 
     def command(self, i: int, left: float, right: float) -> None:
         """Hold wheel speeds (rad/s), clipped to top speed; ignored for a disabled robot."""
@@ -89,6 +94,19 @@ class DiffDrive:
         track = self.track
         g = ground.tolist()
         return [0.5 * (gl + gr) for gl, gr in g], [(gr - gl) / track for gl, gr in g]
+
+    def advance(self, x: np.ndarray, y: np.ndarray,
+                terrain: TerrainField) -> tuple[list[float], list[float]]:
+        """:meth:`update_slip` at the terrain under (x, y), m, then :meth:`tick`, in one
+        compiled call (:mod:`world.drivekernel`): the same draws and the same bits."""
+        z = self.rng.standard_normal((self.n, 2))
+        a = self.keep
+        v, w = self._v, self._w
+        drive_tick(x, y, terrain.grid, terrain.half, terrain.cell_m, self.cmd, self.omega,
+                   self.noise, z, a, math.sqrt(1.0 - a * a), self.slip_sigma, self.slip_mean,
+                   self.slip_max, self.slip, self._ramp_1d, self.enc, self.dt, self.r,
+                   self.track, v, w)
+        return v.tolist(), w.tolist()
 
     def take_encoders(self) -> np.ndarray:
         """Wheel rotation (rad) of each wheel since the last call, (n, 2); resets the count."""

@@ -123,8 +123,7 @@ class WorldSim(Sim):
 
     def step(self) -> None:
         """Advance one control period in ``physics_substeps`` fixed physics steps."""
-        self.drive.update_slip(self.terrain.multiplier_xy(self._xy))
-        v, w = self.drive.tick()
+        v, w = self.drive.advance(self._x, self._y, self.terrain)
         # Body velocity set once per tick along the chord of its arc (heading at mid-tick):
         # exact to third order in the turn angle; the substeps resolve contacts.
         half_t = 0.5 * self.cfg.clock.period_s
