@@ -69,3 +69,27 @@ def test_robots_beyond_reach_are_skipped_without_changing_results() -> None:
         fast, ref = _both(c, np.array([-d / 2, d / 2]), np.array([0.0, 0.0]),
                           np.array([0.0, np.pi]))
         assert fast.tobytes() == ref.tobytes()
+
+
+@pytest.mark.parametrize("exponent", [1.0, 1.7, 2.0, 0.5, 3.0])
+def test_ir_counts_are_the_numpy_counts_bit_for_bit(exponent: float) -> None:
+    """The compiled IR counts (world.raykernel.ir_counts, via ir_readings) equal the numpy
+    reference on the same noise: unseen rays (inf, at or past range) read exactly 0, contact
+    reads the maximum, noise is clipped into [0, max]."""
+    from rant.core.config import load_config
+    from world.sensors import IRLayout, ir_counts_numpy, ir_readings
+
+    cfg = load_config(overrides=[f"world.sensors.ir_response_exponent={exponent}",
+                                 "world.sensors.ir_noise_sigma=80.0"])
+    s = cfg.world.sensors
+    layout = IRLayout.from_config(s)
+    gen = np.random.default_rng(3)
+    dist = gen.uniform(0.0, 0.6, (40, 16))
+    dist[gen.random((40, 16)) < 0.3] = np.inf
+    dist[0, :] = layout.range_m  # exactly at range: unseen
+    dist[1, :] = 0.0  # contact
+    out = ir_readings(dist, layout, s, np.random.default_rng(9))
+    ref = ir_counts_numpy(dist, np.random.default_rng(9).standard_normal(dist.shape), layout, s)
+    np.testing.assert_array_equal(out, ref)
+    assert (out[0] == 0.0).all() and (out[np.isinf(dist)] == 0.0).all()
+    assert out.min() >= 0.0 and out.max() <= s.ir_max_value

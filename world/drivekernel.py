@@ -1,12 +1,12 @@
 """Compiled differential drive (numba): terrain, slip and the substeps of every robot at once.
 
-For a handful of robots :meth:`world.body.DiffDrive.update_slip` and :meth:`~world.body.DiffDrive.tick`
-with the terrain lookup cost a dozen numpy calls a tick (about 10 % of a one-process
-5-robot tick, py-spy, 2026-12-22), not arithmetic, so the same formulas run here in one
-compiled call. Plain IEEE arithmetic in numpy's order (numba's default: no fastmath, so
-nothing fused or reordered), so the results are bit for bit those of the numpy methods,
-which stay as the reference (``tests/test_drivekernel.py``). The slip's normal draws are
-still made by numpy, before the call, from the same stream.
+For a handful of robots :meth:`world.body.DiffDrive.update_slip` and
+:meth:`~world.body.DiffDrive.tick` with the terrain lookup cost a dozen numpy calls a tick
+(about 10 % of a one-process 5-robot tick, py-spy, 2026-12-22), not arithmetic, so the same
+formulas run here in one compiled call. Plain IEEE arithmetic in numpy's order (numba's
+default: no fastmath, so nothing fused or reordered): the results are bit for bit those of
+the numpy methods, which stay as the reference (``tests/test_drivekernel.py``). The slip's
+normal draws are still made by numpy, before the call, from the same stream.
 """
 
 from __future__ import annotations

@@ -16,6 +16,8 @@ shapes are out of every ray's range (the numpy cast tests every shape, and agree
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, types
 
@@ -154,3 +156,37 @@ def cast_rays_numpy(x: np.ndarray, y: np.ndarray, er: np.ndarray, ei: np.ndarray
         tb[np.arange(n), :, np.arange(n)] = np.inf  # a robot's rays skip its own box
         t = np.minimum(t, tb.min(axis=-1))
     return np.where(t < range_m, t, np.inf)
+
+
+_IR_SIGNATURE = types.void(types.float64[:, ::1], types.float64[:, ::1], _V, _F, _F, _F,
+                           types.float64[:, ::1])
+
+
+@njit(_IR_SIGNATURE, cache=True, error_model="numpy", nogil=True)
+def ir_counts(dist: np.ndarray, noise: np.ndarray, range_m: np.ndarray, exponent: float,
+              max_value: float, sigma: float, out: np.ndarray) -> None:
+    """IR counts from ray distances, (n, k): :func:`world.sensors.ir_counts_numpy` in one
+    compiled call, numpy's operations in numpy's order (its maximum and minimum: NaN wins).
+
+    ``f = 1 - dist / range``; ``seen = f > 0``; ``f = max(f, 0)`` (``f ** exponent`` unless
+    it is 1; as numpy, ``f * f`` for 2 and ``sqrt(f)`` for 0.5);
+    ``out = clip(max_value f + (sigma seen) noise, 0, max_value)``.
+    """
+    for i in range(dist.shape[0]):
+        for k in range(dist.shape[1]):
+            f = 1.0 - dist[i, k] / range_m[k]
+            seen = 1.0 if f > 0.0 else 0.0
+            if not (f >= 0.0) and f == f:
+                f = 0.0
+            if exponent == 2.0:  # numpy's fast paths of array ** scalar: square, sqrt
+                f = f * f
+            elif exponent == 0.5:
+                f = math.sqrt(f)
+            elif exponent != 1.0:
+                f = f ** exponent
+            val = max_value * f + (sigma * seen) * noise[i, k]
+            if not (val >= 0.0) and val == val:
+                val = 0.0
+            if not (val <= max_value) and val == val:
+                val = max_value
+            out[i, k] = val

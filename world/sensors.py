@@ -17,7 +17,7 @@ import numpy as np
 import pymunk
 
 from rant.core.config import ConfigError, SensorSection
-from world.raykernel import cast_rays
+from world.raykernel import cast_rays, ir_counts
 
 IR_COUNT = 16
 
@@ -131,8 +131,21 @@ def cast_reference(space: pymunk.Space, x: np.ndarray, y: np.ndarray, phi: np.nd
 
 def ir_readings(dist: np.ndarray, layout: IRLayout, s: SensorSection,
                 rng: np.random.Generator) -> np.ndarray:
-    """Noisy IR counts from ray distances (n, 16); exactly 0 where nothing is in range."""
+    """Noisy IR counts from ray distances (n, 16); exactly 0 where nothing is in range.
+
+    One compiled call (:func:`world.raykernel.ir_counts`), the bits of
+    :func:`ir_counts_numpy`."""
     noise = rng.standard_normal(dist.shape)
+    out = np.empty(dist.shape)
+    ir_counts(np.ascontiguousarray(dist, dtype=float), noise, layout.range_m,
+              float(s.ir_response_exponent), float(s.ir_max_value), float(s.ir_noise_sigma),
+              out)
+    return out
+
+
+def ir_counts_numpy(dist: np.ndarray, noise: np.ndarray, layout: IRLayout,
+                    s: SensorSection) -> np.ndarray:
+    """The reference of :func:`ir_readings`' counts, given the noise draws, in numpy."""
     frac = 1.0 - dist / layout.range_m  # -inf where nothing is seen
     seen = frac > 0.0
     frac = np.maximum(frac, 0.0)
