@@ -423,8 +423,12 @@ def test_secure_mission_survives_a_spying_and_forging_agent(plain_dir: Path,
 @pytest.mark.slow
 def test_without_access_control_the_same_forged_stop_ends_the_supervisor(
         tmp_path: Path) -> None:
-    """Control: the attack of the secure test is real when no ACL is configured."""
-    port, total = free_port_pair(), 500
+    """Control: the attack of the secure test is real when no ACL is configured.
+
+    The run is far longer than the test: the spy must hear 20 TRUTH before it ends, and
+    a 500-tick run (16 s simulated, about a second of wall time) once ended first in a
+    clean clone's suite (2026-12-22), so nothing came. The forged STOP ends it instead."""
+    port, total = free_port_pair(), 30_000
     proc = launch(tmp_path, "--listen", f"tcp/127.0.0.1:{port}", "--robots", "2",
                   "--duration", str(total * 0.032), "--run-id", "open1")
     try:
