@@ -2,7 +2,7 @@
 
 A peer's liveliness token can reach an agent through a third peer as well as over the
 agent's own link (Zenoh 1.10, peer mode), and that copy can outlive the world: SIGKILLing
-the world at tick 200 of a 3-robot launch, 2 agents in 25 runs never saw its DELETE (seen
+the world at tick 200 of a 3-robot launch, an agent in 2 runs of 25 never saw its DELETE (seen
 with a per-agent log of ``peers_zid()``: the world's session was gone from the agent's
 links, its token was not), and sat until the launcher's grace ran out. The world's HELLO
 names its session; an agent that has seen that link up handles its closing as the world's
