@@ -167,10 +167,12 @@ class WorldSim(Sim):
                 for e, c, g, r in zip(enc, compass, gps, ir, strict=True)]
 
     def true_pose(self, robot: int) -> tuple[float, float, float]:
-        """True (x, y, theta) in m and rad, theta from +y towards +x, wrapped to [-pi, pi)."""
-        b = self.bodies[robot]
-        p = b.position
-        return float(p.x), float(p.y), float(wrap_angle(HALF_PI - b.angle))
+        """True (x, y, theta) in m and rad, theta from +y towards +x, wrapped to [-pi, pi).
+
+        From the state read after the last step or placement (:meth:`_read_state`, the same
+        chipmunk getters as pymunk's properties): nothing else moves a body."""
+        return (float(self._x[robot]), float(self._y[robot]),
+                float(wrap_angle(HALF_PI - self._angles[robot])))
 
     def true_poses(self) -> np.ndarray:
         """True poses of all robots, (n, 3) rows (x, y, theta), paper heading."""

@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, TypeAlias, runtime_checkable
+from typing import NamedTuple, Protocol, TypeAlias, runtime_checkable
 
 import numpy as np
 
@@ -31,12 +31,13 @@ Pose: TypeAlias = tuple[float, float, float]  # x, y (m), theta (rad, from +y to
 Obstacle: TypeAlias = tuple[str, float, float, float]  # kind, x, y, radius (m)
 
 
-@dataclass(frozen=True, slots=True)
-class SensorReading:
+class SensorReading(NamedTuple):
     """One robot's sensors at one tick: encoders (rad since last sense), compass, GPS, IR.
 
     ``compass`` is the heading (rad, paper convention) with noise; ``gps`` is (x, y) in m,
     or None on ticks without a fix; ``ir`` holds the sixteen IR counts, 0 = nothing seen.
+    A named tuple, not a frozen dataclass: the world builds one per robot and tick, and a
+    frozen dataclass's ``__init__`` costs several times as much (3 % of a 100-robot tick).
     """
 
     enc_l: float
