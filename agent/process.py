@@ -60,7 +60,6 @@ class AgentHost:
         self.heard_world = False
         self.heard_supervisor = False
         self.stop: Stop | None = None
-        self.world_alive = True  # by its token and, once seen up, this process's link to it
         self.world_lost: Deadline | None = None
         self.token_alive = True
         self.world_zid = ""  # the world's session, as its HELLO names it
@@ -147,12 +146,16 @@ class AgentHost:
                 self.stop = msg
         elif topic == "alive":
             self.token_alive = item.alive
-            self._world_is(item.alive and not self.link_down, "its token went")
+            self._world_changed("its token went")
 
-    def _world_is(self, alive: bool, why: str) -> None:
+    @property
+    def world_alive(self) -> bool:
+        """The world's token is there and, once seen up, this process's link to it too."""
+        return self.token_alive and not self.link_down
+
+    def _world_changed(self, why: str) -> None:
         """The world is there again, or gone (``why``): then wait for it to come back."""
-        self.world_alive = alive
-        if alive:
+        if self.world_alive:
             self.world_lost = None
         elif self.world_lost is None:
             self.need_ready = True  # the world will have dropped us: ask to rejoin
@@ -174,7 +177,7 @@ class AgentHost:
         self.world_linked = self.world_linked or up
         if self.world_linked and up == self.link_down:
             self.link_down = not up
-            self._world_is(up and self.token_alive, "its link closed")
+            self._world_changed("its link closed")
 
     def _mismatch(self) -> str:
         """Why the world's config digest is not ours, naming the differing keys if the

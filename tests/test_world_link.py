@@ -20,18 +20,18 @@ from runtime_helpers import free_port_pair
 from rant.core.config import config_digest, load_config
 from rant.core.keys import Keys
 from rant.core.messages import Hello, encode
-from rant.net.transport import Inbound, Node, make_config
+from rant.net.transport import Deadline, Inbound, Node, make_config
 from rant.testing.doubles import EchoMind
 
 
 def _until(cond: Callable[[], bool], timeout: float) -> bool:
-    """Wait for ``cond`` (looked at every 10 ms), at most ``timeout`` seconds."""
-    done = threading.Event()
-    for _ in range(int(timeout / 0.01)):
-        if cond():
-            return True
+    """Wait for ``cond`` (looked at every 10 ms), at most ``timeout`` wall seconds."""
+    done, deadline = threading.Event(), Deadline(timeout)
+    while not cond():
+        if deadline.expired():
+            return False
         done.wait(0.01)
-    return cond()
+    return True
 
 
 def _host(cfg, node: Node, zid: str):  # type: ignore[no-untyped-def]

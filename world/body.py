@@ -36,6 +36,7 @@ class DiffDrive:
         self.slip_max = robot.slip_max_ratio
         self.slip_sigma = weather.slip_sigma
         self.keep = math.exp(-period_s / robot.slip_correlation_s)
+        self.keep_c = math.sqrt(1.0 - self.keep * self.keep)  # the OU draw's weight
         self.rng = rng
         self.cmd = np.zeros((n, 2))
         self.omega = np.zeros((n, 2))
@@ -72,7 +73,7 @@ class DiffDrive:
         """Advance the slip processes by one control period, scaled by terrain (n,)."""
         a = self.keep
         z = self.rng.standard_normal((self.n, 2))
-        self.noise = a * self.noise + math.sqrt(1.0 - a * a) * z
+        self.noise = a * self.noise + self.keep_c * z
         s = (self.slip_sigma * terrain)[:, None] * (self.slip_mean + self.noise)
         self.slip = np.minimum(np.maximum(s, -self.slip_max), self.slip_max)
 
@@ -100,10 +101,9 @@ class DiffDrive:
         """:meth:`update_slip` at the terrain under (x, y), m, then :meth:`tick`, in one
         compiled call (:mod:`world.drivekernel`): the same draws and the same bits."""
         z = self.rng.standard_normal((self.n, 2))
-        a = self.keep
         v, w = self._v, self._w
         drive_tick(x, y, terrain.grid, terrain.half, terrain.cell_m, self.cmd, self.omega,
-                   self.noise, z, a, math.sqrt(1.0 - a * a), self.slip_sigma, self.slip_mean,
+                   self.noise, z, self.keep, self.keep_c, self.slip_sigma, self.slip_mean,
                    self.slip_max, self.slip, self._ramp_1d, self.enc, self.dt, self.r,
                    self.track, v, w)
         return v.tolist(), w.tolist()
