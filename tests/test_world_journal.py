@@ -99,3 +99,74 @@ def test_write_npz_is_atomic(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == [NPZ] and path == tmp_path / NPZ
     with np.load(path) as z:
         assert all(_same(z[k], v) for k, v in arrays.items())
+
+
+KILLED_WRITER = """
+import os, signal, sys
+import numpy as np
+import world.journal as wj
+from pathlib import Path
+wj.CHUNK_TICKS = int(sys.argv[3])
+robots, ticks = 3, int(sys.argv[2])
+poses = np.random.default_rng(5).normal(0.0, 3.0, (ticks, 3, robots))
+j = wj.TruthJournal(Path(sys.argv[1]), robots)
+for t in range(ticks):
+    j.append(t, poses[t])
+os.kill(os.getpid(), signal.SIGKILL)  # no close, no exit: the map's pages are all there is
+"""
+
+
+@pytest.mark.parametrize(("ticks", "chunk"), [(1, 4096), (10, 4), (12, 4), (3000, 4096)])
+def test_a_killed_world_leaves_every_tick_it_journaled(tmp_path: Path, ticks: int,
+                                                       chunk: int) -> None:
+    """SIGKILL right after the last append, never closed: every tick reads back bit for bit,
+    the unwritten tail of the last chunk (none, when the chunks are full) is not read."""
+    import signal
+    import subprocess
+    import sys
+
+    path = tmp_path / JOURNAL
+    proc = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(path), str(ticks),
+                           str(chunk)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    poses = np.random.default_rng(5).normal(0.0, 3.0, (ticks, 3, 3))
+    got = read(path)
+    assert _same(got["ticks"], np.arange(ticks))
+    for axis, name in enumerate(("x", "y", "theta")):
+        assert _same(got[name], poses[:, axis, :].T)
+    assert path.stat().st_size == HEADER + -(-ticks // chunk) * chunk * (8 + 24 * 3)
+
+
+def test_a_record_whose_tick_was_not_stored_reads_as_absent(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Killed between a record's poses and its tick: that record and none before it is cut."""
+    import world.journal as wj
+
+    monkeypatch.setattr(wj, "CHUNK_TICKS", 8)
+    path = tmp_path / JOURNAL
+    j = TruthJournal(path, 2)
+    poses = np.arange(5 * 6, dtype=float).reshape(5, 3, 2)
+    for t in range(4):
+        j.append(t, poses[t])
+    assert j._poses is not None
+    j._poses[4] = poses[4]  # the fifth record's poses, and no tick
+    got = read(path)
+    assert _same(got["ticks"], np.arange(4)) and _same(got["y"], poses[:4, 1, :].T)
+    j.close()
+    assert path.stat().st_size == HEADER + 4 * (8 + 24 * 2)  # the tail cut on close
+
+
+def test_has_ticks_says_whether_a_whole_first_record_is_there(tmp_path: Path) -> None:
+    """Not with the header alone (the world's token goes out then), yes after one append,
+    closed or not; no folder or file: no."""
+    from world.journal import has_ticks
+
+    assert not has_ticks(tmp_path)
+    j = TruthJournal(tmp_path / JOURNAL, 2)
+    assert not has_ticks(tmp_path)
+    assert (tmp_path / JOURNAL).stat().st_size == HEADER
+    j.append(0, np.zeros((3, 2)))
+    assert has_ticks(tmp_path)
+    j.close()
+    assert has_ticks(tmp_path)
+    assert not has_ticks(tmp_path / "gone")

@@ -4,11 +4,23 @@ If the world process is killed, the journal on disk still holds every finished t
 :func:`recover` turns it into the ``trajectories_true.npz`` the evaluator reads.
 Layout: an int64 robot count N, then per tick one int64 tick and 3*N float64 (x, y, theta
 of every robot; NaN for a robot not in the run).
+
+Records are written into a shared memory map of the file, not with a ``write`` call each
+tick: inside a run's tick that system call cost about 15 us (2.5 % of a one-process tick in
+py-spy), and a store into a mapped page costs a copy. The pages are the file's page cache,
+so a killed process leaves them on disk exactly as ``write`` would (neither survives a
+machine crash: the journal never asked for ``fsync``). The file grows by ``CHUNK_TICKS``
+records at a time, filled with ``0xFF`` bytes (tick -1), and each record's poses are stored
+before its tick, so a record whose tick is not -1 is whole and the first -1 ends the
+journal. The fill is written, not left sparse: a full disk fails at the growth with an
+``OSError``, as a ``write`` would, never with a SIGBUS on a later store. ``close``
+truncates the unused tail, leaving the plain append-only layout.
 """
 
 from __future__ import annotations
 
 import io
+import mmap
 import os
 from pathlib import Path
 
@@ -18,6 +30,9 @@ from rant.core.files import write_atomic
 
 JOURNAL = "trajectories_true.journal"
 NPZ = "trajectories_true.npz"
+HEADER_BYTES = 8  # the int64 robot count
+CHUNK_TICKS = 4096  # records the file grows by at a time (131 s at the paper's 32-ms tick)
+UNWRITTEN = -1  # the tick field of the fill: 8 bytes of 0xFF
 
 
 class TruthJournal:
@@ -26,40 +41,82 @@ class TruthJournal:
     def __init__(self, path: Path, robots: int) -> None:
         self.path = path
         self.robots = robots
-        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.record = 8 + 24 * robots
+        self.count = 0  # records written
+        self.capacity = 0  # records the file and its map hold
+        self._map: mmap.mmap | None = None
+        self._ticks: np.ndarray | None = None  # (capacity,) int64 view of the tick fields
+        self._poses: np.ndarray | None = None  # (capacity, 3, N) float64 view of the poses
+        self.fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+        # Only the header until the first tick: a watcher takes a longer file for a run going.
         os.write(self.fd, np.int64(robots).tobytes())
 
+    def _grow(self) -> None:
+        """Add ``CHUNK_TICKS`` unwritten records to the file and map it again."""
+        self._unmap()
+        size = HEADER_BYTES + self.capacity * self.record
+        os.pwrite(self.fd, b"\xff" * (CHUNK_TICKS * self.record), size)
+        self.capacity += CHUNK_TICKS
+        self._map = mmap.mmap(self.fd, HEADER_BYTES + self.capacity * self.record)
+        n, rec = self.robots, self.record
+        self._ticks = np.ndarray((self.capacity,), "<i8", self._map, HEADER_BYTES, (rec,))
+        self._poses = np.ndarray((self.capacity, 3, n), "<f8", self._map, HEADER_BYTES + 8,
+                                 (rec, 8 * n, 8))
+
+    def _unmap(self) -> None:
+        self._ticks = self._poses = None  # the views hold the map's buffer: drop them first
+        if self._map is not None:
+            self._map.close()
+            self._map = None
+
     def append(self, tick: int, poses: np.ndarray) -> None:
-        """Write tick ``tick``'s poses, shape (3, N); one write so a record is whole or absent."""
-        os.write(self.fd, np.int64(tick).tobytes() + np.ascontiguousarray(poses, "<f8").tobytes())
+        """Write tick ``tick``'s poses, shape (3, N); the poses first, then the tick, so a
+        record is whole or reads as absent."""
+        if self.count == self.capacity:
+            self._grow()
+        assert self._poses is not None and self._ticks is not None
+        self._poses[self.count] = poses
+        self._ticks[self.count] = tick
+        self.count += 1
 
     def close(self) -> None:
-        """Close the file (idempotent)."""
+        """Cut the unwritten tail and close the file (idempotent)."""
         if self.fd >= 0:
+            self._unmap()
+            os.ftruncate(self.fd, HEADER_BYTES + self.count * self.record)
             os.close(self.fd)
             self.fd = -1
 
 
 def has_ticks(run_dir: Path) -> bool:
-    """True once the world journaled a tick in ``run_dir`` (a record after the header): the
-    run is going, whatever a watcher has heard of it yet."""
+    """True once the world journaled a tick in ``run_dir`` (a whole first record): the run is
+    going, whatever a watcher has heard of it yet."""
     try:
-        return (run_dir / JOURNAL).stat().st_size > 8  # the header: the robot count, int64
+        with (run_dir / JOURNAL).open("rb") as f:
+            f.seek(HEADER_BYTES)
+            first = f.read(8)
     except OSError:
         return False
+    return len(first) == 8 and int.from_bytes(first, "little", signed=True) != UNWRITTEN
 
 
 def read(path: Path) -> dict[str, np.ndarray]:
-    """The journal as arrays ``ticks`` (T,), ``x y theta`` (N, T); a torn last record is cut."""
+    """The journal as arrays ``ticks`` (T,), ``x y theta`` (N, T): every whole record, up to a
+    torn last one or the unwritten tail of a journal its world did not close."""
     raw = path.read_bytes()
-    if len(raw) < 8:  # cut inside its header (killed before its first write): no ticks
+    if len(raw) < HEADER_BYTES:  # cut inside its header (killed before its first write)
         return {"ticks": np.zeros(0, np.int64), **{k: np.zeros((0, 0)) for k in ("x", "y",
                                                                                  "theta")}}
-    n = int(np.frombuffer(raw[:8], "<i8")[0])
+    n = int(np.frombuffer(raw[:HEADER_BYTES], "<i8")[0])
     rec = 8 + 24 * n
-    count = (len(raw) - 8) // rec
-    body = np.frombuffer(raw[8:8 + count * rec], dtype=np.uint8).reshape(count, rec)
+    count = (len(raw) - HEADER_BYTES) // rec
+    body = np.frombuffer(raw[HEADER_BYTES:HEADER_BYTES + count * rec],
+                         dtype=np.uint8).reshape(count, rec)
     ticks = body[:, :8].copy().view("<i8").ravel()
+    unwritten = np.flatnonzero(ticks == UNWRITTEN)
+    if unwritten.size:  # records are written in order: the first unwritten one ends it
+        count = int(unwritten[0])
+        body, ticks = body[:count], ticks[:count]
     poses = body[:, 8:].copy().view("<f8").reshape(count, 3, n)
     return {"ticks": ticks, "x": poses[:, 0, :].T.copy(), "y": poses[:, 1, :].T.copy(),
             "theta": poses[:, 2, :].T.copy()}
