@@ -137,6 +137,20 @@ def test_digest_is_an_order_sensitive_chain_without_the_run_id() -> None:
     assert Counters().digest == bytes(16)
 
 
+def test_each_fold_is_the_documented_blake2b_link() -> None:
+    """digest' = blake2b-128(digest + key without rant/<run_id>/ + len(payload) as 4 bytes LE
+    + payload): the committed studies' digest columns were made with this very chain."""
+    import hashlib
+
+    c, digest = Counters(), bytes(16)
+    for i, payload in enumerate([b"", b"x", bytes(range(256)) * 3]):
+        c.record(f"rant/run1/radio/up/{i}", payload)
+        digest = hashlib.blake2b(digest + f"radio/up/{i}".encode()
+                                 + len(payload).to_bytes(4, "little") + payload,
+                                 digest_size=16).digest()
+        assert c.digest == digest
+
+
 def test_put_publishes_losslessly_and_folds_the_digest() -> None:
     """Body link and clock: always on the wire, and in the digest when counters are given."""
     pub, c = FakePublisher(), Counters()

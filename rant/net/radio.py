@@ -20,6 +20,9 @@ from rant.core.messages import encode
 from rant.net.lifecycle import loop_cpu_s, process_cpu_s
 
 _SHORT_KEYS: dict[str, bytes] = {}  # key -> its digest form (no ``rant/<run_id>/``)
+# A fresh 16-byte blake2b, copied for every fold: the same state as a new hash, without
+# the constructor's keyword parsing (about 0.5 us of the 1.8 a fold takes).
+_BLAKE2B_16 = hashlib.blake2b(digest_size=16)
 
 
 @dataclass
@@ -42,9 +45,9 @@ class Counters:
         short = _SHORT_KEYS.get(key)
         if short is None:
             short = _SHORT_KEYS[key] = key.split("/", 2)[-1].encode()
-        self.digest = hashlib.blake2b(
-            b"".join((self.digest, short, len(payload).to_bytes(4, "little"), payload)),
-            digest_size=16).digest()
+        h = _BLAKE2B_16.copy()
+        h.update(b"".join((self.digest, short, len(payload).to_bytes(4, "little"), payload)))
+        self.digest = h.digest()
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready view."""
