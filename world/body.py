@@ -56,8 +56,9 @@ class DiffDrive:
         if not (math.isfinite(left) and math.isfinite(right)):
             raise ValueError(f"robot {i}: wheel speeds must be finite, got {left}, {right}")
         if self.alive[i]:
-            m = self.max_wheel
-            self.cmd[i] = (min(max(left, -m), m), min(max(right, -m), m))
+            m, cmd = self.max_wheel, self.cmd
+            cmd[i, 0] = min(max(left, -m), m)  # two scalar stores: a tuple into the row
+            cmd[i, 1] = min(max(right, -m), m)  # costs numpy an array conversion
 
     def disable(self, i: int) -> None:
         """Wheels stop now, until the robot's process rejoins (it died or was cut off)."""

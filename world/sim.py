@@ -120,6 +120,7 @@ class WorldSim(Sim):
         self._y = a[:, 1]
         self._phi = a[:, 2]
         self._angles = [r[2] for r in rows]
+        self._rows = rows  # (x, y, angle) Python floats: true_pose without numpy indexing
 
     def step(self) -> None:
         """Advance one control period in ``physics_substeps`` fixed physics steps."""
@@ -171,8 +172,8 @@ class WorldSim(Sim):
 
         From the state read after the last step or placement (:meth:`_read_state`, the same
         chipmunk getters as pymunk's properties): nothing else moves a body."""
-        return (float(self._x[robot]), float(self._y[robot]),
-                float(wrap_angle(HALF_PI - self._angles[robot])))
+        x, y, angle = self._rows[robot]
+        return (x, y, float(wrap_angle(HALF_PI - angle)))
 
     def true_poses(self) -> np.ndarray:
         """True poses of all robots, (n, 3) rows (x, y, theta), paper heading."""

@@ -33,8 +33,11 @@ class TruthRecorder:
 
     def record(self, tick: int, live: list[int], poses: list[tuple[float, float, float]]) -> None:
         """Keep, journal and (every ``truth_period_ticks``) publish the live robots' poses."""
-        for r, pose in zip(live, poses, strict=True):
-            self.poses[:, r, tick] = pose
+        p = self.poses
+        for r, (x, y, theta) in zip(live, poses, strict=True):
+            p[0, r, tick] = x  # scalar stores: a tuple into a strided slice costs numpy an
+            p[1, r, tick] = y  # array conversion a robot a tick
+            p[2, r, tick] = theta
         if self.journal is not None:
             self.journal.append(tick, self.poses[:, :, tick])
         # Only the live viewer listens (rant.analysis.live): with nobody matched, a headless
