@@ -170,3 +170,29 @@ def test_has_ticks_says_whether_a_whole_first_record_is_there(tmp_path: Path) ->
     j.close()
     assert has_ticks(tmp_path)
     assert not has_ticks(tmp_path / "gone")
+
+
+def test_a_stale_worlds_journal_is_left_as_it_was(tmp_path: Path) -> None:
+    """abandon() (the run folder is another's now) closes the journal without cutting its
+    unwritten tail: not a byte of the file changes; the ticks still read back."""
+    from rant.core.config import load_config
+    from world.truth import TruthRecorder
+
+    class _Node:  # the recorder's publisher and matching flag, not a network
+        def publisher(self, key: str) -> object:
+            return object()
+
+        def matching(self, pub: object) -> object:
+            class _Off:
+                matching = False
+            return _Off()
+
+    cfg = load_config(overrides=["run.robots=2"])
+    rec = TruthRecorder(cfg, _Node(), "truth", 10)  # type: ignore[arg-type]
+    rec.open_journal(tmp_path, 2)
+    for t in range(3):
+        rec.record(t, [0, 1], [(1.0 * t, 2.0, 0.5), (3.0, 4.0 * t, -0.5)])
+    before = (tmp_path / JOURNAL).read_bytes()
+    rec.abandon()
+    assert (tmp_path / JOURNAL).read_bytes() == before
+    assert _same(read(tmp_path / JOURNAL)["ticks"], np.arange(3))

@@ -79,11 +79,13 @@ class TruthJournal:
         self._ticks[self.count] = tick
         self.count += 1
 
-    def close(self) -> None:
-        """Cut the unwritten tail and close the file (idempotent)."""
+    def close(self, cut_tail: bool = True) -> None:
+        """Close the file (idempotent), first cutting its unwritten tail unless ``cut_tail``
+        is False: a stale world leaves a folder that is another's now as it found it."""
         if self.fd >= 0:
             self._unmap()
-            os.ftruncate(self.fd, HEADER_BYTES + self.count * self.record)
+            if cut_tail:
+                os.ftruncate(self.fd, HEADER_BYTES + self.count * self.record)
             os.close(self.fd)
             self.fd = -1
 

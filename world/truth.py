@@ -52,12 +52,12 @@ class TruthRecorder:
         write_npz(out, {"ticks": np.arange(ticks), "x": p[0, :, :ticks],
                         "y": p[1, :, :ticks], "theta": p[2, :, :ticks]})
         if self.journal is not None:
-            self.journal.close()
+            self.journal.close(cut_tail=False)  # removed next: nothing to tidy
             self.journal.path.unlink(missing_ok=True)
 
     def abandon(self) -> None:
         """Close the journal and write nothing: the run folder is another's now (a stale
         world resumed after the run was finished, rant.net.lifecycle.sealed_since)."""
         if self.journal is not None:
-            self.journal.close()
+            self.journal.close(cut_tail=False)  # not even the unwritten tail is cut
             self.journal = None
