@@ -18,6 +18,7 @@ import numpy as np
 from rant.core.config import Config
 from rant.core.contract import Judge
 from rant.core.coverage import coverage_mask
+from rant.core.files import npz_bytes, write_atomic
 from rant.core.messages import Block, Bullseye, SampleRequest, SampleResponse, StopAll, Telemetry
 from rant.core.plain import Reader, State, StateError
 from rant.core.rng import stream
@@ -377,6 +378,10 @@ class Referee(Judge):
             theta=c["theta"], mode=c["mode"].astype(np.int8), neff=c["neff"],
             mode_names=np.array(MODES))
         robot, tick, px, py = self._telemetry.particle_arrays()
-        np.savez_compressed(run_dir / "particles.npz", robot=robot, tick=tick, px=px, py=py)
+        # Stored, not deflated: particle positions are float noise that zlib shrinks by about
+        # 9 % (4.65 -> 4.24 MB in a 600-s mission) for 0.25 s of CPU, a run's largest write.
+        write_atomic(run_dir / "particles.npz",
+                     npz_bytes({"robot": robot, "tick": tick, "px": px, "py": py},
+                               compress=False))
         (run_dir / "hotspots.json").write_text(json.dumps(self.hotspots_record(), indent=2)
                                                + "\n", encoding="utf-8")

@@ -19,14 +19,13 @@ truncates the unused tail, leaving the plain append-only layout.
 
 from __future__ import annotations
 
-import io
 import mmap
 import os
 from pathlib import Path
 
 import numpy as np
 
-from rant.core.files import write_atomic
+from rant.core.files import npz_bytes, write_atomic
 
 JOURNAL = "trajectories_true.journal"
 NPZ = "trajectories_true.npz"
@@ -125,10 +124,10 @@ def read(path: Path) -> dict[str, np.ndarray]:
 
 
 def write_npz(run_dir: Path, arrays: dict[str, np.ndarray]) -> Path:
-    """Write ``trajectories_true.npz`` atomically."""
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # stub: ** may hit allow_pickle
-    return write_atomic(run_dir / NPZ, buf.getvalue())
+    """Write ``trajectories_true.npz`` atomically, stored rather than deflated: true poses
+    are float noise that zlib shrinks by about 12 % (2.40 -> 2.12 MB for a 600-s mission of
+    five robots) for about 0.1 s of CPU a run."""
+    return write_atomic(run_dir / NPZ, npz_bytes(arrays, compress=False))
 
 
 def recover(run_dir: Path) -> bool:
