@@ -8,9 +8,16 @@ messages wait in its :class:`rant.net.barrier.Barrier` until it is handled.
 
 from __future__ import annotations
 
+from typing import get_args
+
 from rant.core.messages import Codec, RadioUp, Resync, TickStart, WheelCmd, encode
 from rant.net.barrier import Barriers
 from supervisor.checkpoint import KIND_CMD, KIND_TICK, KIND_UP, Journal
+
+_TYPE_OF_KIND = {KIND_UP: RadioUp, KIND_CMD: WheelCmd, KIND_TICK: TickStart}
+# What a kept message may be, as a tuple built once: ``A | B | C`` makes a union object at
+# every call (this runs for every command and radio message of every tick).
+_KEPT = (*get_args(RadioUp), WheelCmd, TickStart)
 
 
 class TickInbox:
@@ -23,9 +30,9 @@ class TickInbox:
 
     def accept(self, kind: int, payload: bytes, sender: int | None) -> None:
         """Keep a clock or radio payload of a tick to come; journal it if kept."""
-        tp = {KIND_UP: RadioUp, KIND_CMD: WheelCmd, KIND_TICK: TickStart}[kind]
-        msg = self.codec.decode(tp, payload, sender if kind != KIND_TICK else None)
-        if msg is None or not isinstance(msg, RadioUp | WheelCmd | TickStart):
+        msg = self.codec.decode(_TYPE_OF_KIND[kind], payload,
+                                sender if kind != KIND_TICK else None)
+        if msg is None or not isinstance(msg, _KEPT):
             return
         b = self.barriers.get(msg.tick)
         if b is None:

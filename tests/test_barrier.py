@@ -6,6 +6,9 @@ as the world's and the supervisor's shells feed them (rant/net/barrier.py, roste
 
 from __future__ import annotations
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from rant.core.messages import SampleRequest, SupervisorDone, Telemetry, WheelCmd
 from rant.net.barrier import Barrier, Barriers
 from rant.net.roster import Roster
@@ -129,3 +132,22 @@ def test_roster_forgets_a_pending_robot_that_dies_and_tracks_hosts() -> None:
     assert r.pending == {2} and r.lost == []
     r.on_ready(3, host=-1)  # back in a process of its own: no longer bundled
     assert r.bundled_hosts() == {"2": [2]}
+
+
+@settings(max_examples=200, deadline=None)
+@given(live=st.sets(st.integers(0, 5), max_size=6),
+       cmds=st.dictionaries(st.integers(0, 7), st.integers(0, 3), max_size=8),
+       ups=st.dictionaries(st.integers(0, 7), st.integers(0, 4), max_size=8),
+       known=st.booleans())
+def test_radio_in_is_every_command_in_and_nothing_missing(
+        live: set[int], cmds: dict[int, int], ups: dict[int, int], known: bool) -> None:
+    """The supervisor's quick test equals its definition: commands in, no radio missing."""
+    b = Barrier(3)
+    if known:
+        b.expect(live)
+    for r, n_up in cmds.items():
+        b.on_cmd(cmd(3, r, n_up))
+    for r, n in ups.items():
+        for seq in range(n):
+            b.on_up(req(3, r, seq))
+    assert b.radio_in() == (b.commands_in() and not b.radio_missing())

@@ -83,7 +83,12 @@ class Barrier:
 
     def radio_in(self) -> bool:
         """Commands in and, from each robot, as many radio messages as its command counted."""
-        return self.commands_in() and not self.radio_missing()
+        if not self.commands_in():
+            return False
+        up, cmds = self.up, self.cmds
+        # radio_missing() is empty, without sorting the robots and building its dict: this
+        # runs at every pass of the supervisor over a tick.
+        return all(len(up.get(r, ())) >= cmds[r].n_up for r in self.expected or ())
 
     def complete(self) -> bool:
         """The world's view: every command and the supervisor's done are in."""
