@@ -394,6 +394,7 @@ def _robot_only() -> frozenset[type]:
 
 
 _ROBOT_ONLY = _robot_only()
+_WITH_LIVE = (TickStart, Resync)  # messages naming the live robots; a tuple made once
 
 
 def encode(msg: _Msg) -> bytes:
@@ -467,5 +468,4 @@ class Codec:
             return False
         if isinstance(msg, SupervisorDone) and len(msg.n_down) != self.robots:
             return False
-        return not (isinstance(msg, TickStart | Resync)
-                    and any(r >= self.robots for r in msg.live))
+        return not (isinstance(msg, _WITH_LIVE) and any(r >= self.robots for r in msg.live))
