@@ -196,3 +196,36 @@ def test_a_stale_worlds_journal_is_left_as_it_was(tmp_path: Path) -> None:
     rec.abandon()
     assert (tmp_path / JOURNAL).read_bytes() == before
     assert _same(read(tmp_path / JOURNAL)["ticks"], np.arange(3))
+
+
+def test_a_short_write_of_the_fill_is_finished_or_raises(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """pwrite may take part of the fill (a nearly full disk): the rest is written before the
+    file is mapped, and an error on the rest surfaces as the OSError, never as a map past
+    the end of the file."""
+    import errno
+    import os
+
+    import world.journal as wj
+
+    monkeypatch.setattr(wj, "CHUNK_TICKS", 5)
+    real, calls = os.pwrite, []
+
+    def short(fd: int, data: bytes | memoryview, offset: int) -> int:
+        calls.append(len(data))
+        return real(fd, bytes(data)[:7], offset)  # seven bytes at a time
+
+    monkeypatch.setattr(wj.os, "pwrite", short)
+    j = TruthJournal(tmp_path / JOURNAL, 1)
+    for t in range(7):
+        j.append(t, np.full((3, 1), float(t)))
+    assert len(calls) > 2 and _same(read(tmp_path / JOURNAL)["ticks"], np.arange(7))
+    j.close()
+
+    def full(fd: int, data: bytes | memoryview, offset: int) -> int:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(wj.os, "pwrite", full)
+    j = TruthJournal(tmp_path / "other", 1)
+    with pytest.raises(OSError, match="No space"):
+        j.append(0, np.zeros((3, 1)))

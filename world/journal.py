@@ -13,8 +13,9 @@ machine crash: the journal never asked for ``fsync``). The file grows by ``CHUNK
 records at a time, filled with ``0xFF`` bytes (tick -1), and each record's poses are stored
 before its tick, so a record whose tick is not -1 is whole and the first -1 ends the
 journal. The fill is written, not left sparse: a full disk fails at the growth with an
-``OSError``, as a ``write`` would, never with a SIGBUS on a later store. ``close``
-truncates the unused tail, leaving the plain append-only layout.
+``OSError``, as a ``write`` would, not with a SIGBUS on a later store (on file systems that
+overwrite in place; a copy-on-write one may still need a block then, docs/runtime.md).
+``close`` truncates the unused tail, leaving the plain append-only layout.
 """
 
 from __future__ import annotations
@@ -53,8 +54,11 @@ class TruthJournal:
     def _grow(self) -> None:
         """Add ``CHUNK_TICKS`` unwritten records to the file and map it again."""
         self._unmap()
-        size = HEADER_BYTES + self.capacity * self.record
-        os.pwrite(self.fd, b"\xff" * (CHUNK_TICKS * self.record), size)
+        at = HEADER_BYTES + self.capacity * self.record
+        fill = memoryview(b"\xff" * (CHUNK_TICKS * self.record))
+        while fill:  # a nearly full disk may take part of it: the rest then raises ENOSPC
+            done = os.pwrite(self.fd, fill, at)
+            fill, at = fill[done:], at + done
         self.capacity += CHUNK_TICKS
         self._map = mmap.mmap(self.fd, HEADER_BYTES + self.capacity * self.record)
         n, rec = self.robots, self.record
