@@ -703,3 +703,22 @@ def test_the_ablation_grids_differ_only_in_each_presets_own_survey_radius() -> N
     assert axes[1][radius] != axes[0][radius]
     assert {k: v for k, v in axes[0].items() if k != radius} == {
         k: v for k, v in axes[1].items() if k != radius}
+
+
+def test_a_runs_metric_reads_its_telemetry_only(tmp_path: Path) -> None:
+    """derived_metrics loads the telemetry alone (not the particles and true poses) and gets
+    the BLOB fraction a full load gives; load_run refuses an array it does not know."""
+    from rant.analysis.rundata import load_run, mode_fraction
+    from rant.experiments.runner import derived_metrics
+
+    path = write_run(tmp_path / "run", robots=3)
+    full, light = load_run(path), load_run(path, arrays=("telemetry",))
+    assert full.maps is not None and full.truth is not None and full.particles is not None
+    assert light.maps is None and light.truth is None and light.particles is None
+    assert light.telemetry is not None and full.telemetry is not None
+    assert light.telemetry.keys() == full.telemetry.keys()
+    assert all(np.array_equal(light.telemetry[k], full.telemetry[k]) for k in full.telemetry)
+    assert light.mode_names == full.mode_names
+    assert derived_metrics(path) == {"blob_mode_fraction": mode_fraction(full, "BLOB")}
+    with pytest.raises(ValueError, match="unknown run arrays"):
+        load_run(path, arrays=("trajectories",))

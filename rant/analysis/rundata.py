@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import tomllib
 import typing
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -91,8 +92,18 @@ def _particles(path: Path) -> Particles | None:
     return Particles(raw["robot"].astype(int), raw["tick"].astype(int), px, py)
 
 
-def load_run(run_dir: str | Path) -> RunData:
-    """Load the run folder ``run_dir`` (``results.json`` required, the rest optional)."""
+ARRAYS = ("maps", "truth", "telemetry", "particles")  # the run folder's array files
+
+
+def load_run(run_dir: str | Path, arrays: Collection[str] = ARRAYS) -> RunData:
+    """Load the run folder ``run_dir`` (``results.json`` required, the rest optional).
+
+    ``arrays``: which of :data:`ARRAYS` to read; the others are ``None`` as if absent (a
+    sweep's per-run metric needs the telemetry only, not a 600-s run's 7 MB of particles
+    and true poses)."""
+    unknown = set(arrays) - set(ARRAYS)
+    if unknown:
+        raise ValueError(f"unknown run arrays {sorted(unknown)}; choose from {ARRAYS}")
     path = Path(run_dir)
     results = json.loads((path / "results.json").read_text(encoding="utf-8"))
     period_s, half = 0.032, 5.0
@@ -104,13 +115,15 @@ def load_run(run_dir: str | Path) -> RunData:
         half = float(raw.get("world", {}).get("arena", {}).get("half_size_m", half))
     env_path = path / "environment_state.json"
     env = json.loads(env_path.read_text(encoding="utf-8")) if env_path.exists() else None
-    tel = _npz(path / "telemetry.npz")
+    tel = _npz(path / "telemetry.npz") if "telemetry" in arrays else None
     names = MODE_NAMES
     if tel is not None and "mode_names" in tel:
         names = tuple(str(n) for n in tel.pop("mode_names"))
-    return RunData(path, results, period_s, half, _npz(path / "maps.npz"),
-                   _npz(path / "trajectories_true.npz"), tel,
-                   _particles(path / "particles.npz"), env, names)
+    return RunData(path, results, period_s, half,
+                   _npz(path / "maps.npz") if "maps" in arrays else None,
+                   _npz(path / "trajectories_true.npz") if "truth" in arrays else None, tel,
+                   _particles(path / "particles.npz") if "particles" in arrays else None,
+                   env, names)
 
 
 def load_results(run_dir: str | Path) -> Results:

@@ -243,7 +243,7 @@ class Progress:
 def derived_metrics(run_dir: Path) -> dict[str, float]:
     """Metrics computed here from the run folder's files (NaN when a file is missing)."""
     try:
-        run = load_run(run_dir)
+        run = load_run(run_dir, arrays=("telemetry",))  # all the metric reads
     except (OSError, ValueError, KeyError):
         return {}
     return {"blob_mode_fraction": mode_fraction(run, "BLOB")}
