@@ -35,13 +35,18 @@ CHUNK_TICKS = 4096  # records the file grows by at a time (131 s at the paper's 
 UNWRITTEN = -1  # the tick field of the fill: 8 bytes of 0xFF
 
 
+def record_bytes(robots: int) -> int:
+    """Bytes of one tick's record: its int64 tick and 3 * ``robots`` float64 poses."""
+    return 8 + 24 * robots
+
+
 class TruthJournal:
     """Append-only journal of true poses, one record per tick."""
 
     def __init__(self, path: Path, robots: int) -> None:
         self.path = path
         self.robots = robots
-        self.record = 8 + 24 * robots
+        self.record = record_bytes(robots)
         self.count = 0  # records written
         self.capacity = 0  # records the file and its map hold
         self._map: mmap.mmap | None = None
@@ -113,7 +118,7 @@ def read(path: Path) -> dict[str, np.ndarray]:
         return {"ticks": np.zeros(0, np.int64), **{k: np.zeros((0, 0)) for k in ("x", "y",
                                                                                  "theta")}}
     n = int(np.frombuffer(raw[:HEADER_BYTES], "<i8")[0])
-    rec = 8 + 24 * n
+    rec = record_bytes(n)
     count = (len(raw) - HEADER_BYTES) // rec
     body = np.frombuffer(raw[HEADER_BYTES:HEADER_BYTES + count * rec],
                          dtype=np.uint8).reshape(count, rec)

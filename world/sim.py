@@ -115,7 +115,6 @@ class WorldSim(Sim):
             p = get_pos(h)
             rows.append((p.x, p.y, get_angle(h)))
         a = np.array(rows).reshape(-1, 3)
-        self._xy = a[:, :2]
         self._x = a[:, 0]
         self._y = a[:, 1]
         self._phi = a[:, 2]

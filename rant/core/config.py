@@ -585,9 +585,8 @@ def _check(cfg: Config, origin: dict[str, str]) -> None:
     if cfg.clock.realtime_factor <= 0:
         fail("clock.realtime_factor", "must be positive")
     for key in ("rejoin_hello_period_s", "ready_repeat_s", "progress_period_s", "link_check_s",
-                "poll_s",
-                "world_poll_s", "launcher_poll_s", "progress_line_s", "config_query_s",
-                "join_notice_s", "outputs_query_s", "outputs_poll_s"):
+                "poll_s", "world_poll_s", "launcher_poll_s", "progress_line_s",
+                "config_query_s", "join_notice_s", "outputs_query_s", "outputs_poll_s"):
         if getattr(cfg.clock, key) <= 0:
             fail(f"clock.{key}", "must be positive")
     if cfg.clock.live_stats_s < 0:
