@@ -3,10 +3,12 @@
 For each team size N and each deployment it runs a full mission (world, supervisor, agents
 as OS processes, sensors and filter as the paper's, clear weather) and prints the real-time
 factor (sim seconds per wall second of the tick loop), wall ms per tick, CPU ms per tick
-(counted from each process's first tick, so start-up is left out) and peak RSS per process
-kind, and the split of a tick's wall time: the world's own phases (sense, step, publish),
-the agents' mind (mean per agent, and for the slowest host), the supervisor's referee, and
-the rest of the barrier wait (transport and scheduling).
+(counted from each process's first tick, so start-up is left out; in all and by thread:
+the Python main threads, Zenoh's runtime pools and other threads, such as zenoh-python's
+callback threads, from ``/proc``) and peak RSS per process kind, and the split of a tick's
+wall time: the world's own phases (sense, step, publish), the agents' mind (mean per agent,
+and for the slowest host), the supervisor's referee, and the rest of the barrier wait
+(transport and scheduling).
 
 It also runs the compute floor (``rant.testing.floor``: the same world, minds and referee
 on the same seed, in one thread, no transport) once per N, and prints the floor's ms per
@@ -36,6 +38,7 @@ from typing import Any
 from rant.analysis.mission import run_mission
 from rant.core.config import load_config
 from rant.launch.launcher import resolve
+from rant.net import threadcpu
 
 DEFAULT_SECONDS = {1: 60.0, 5: 60.0, 20: 30.0, 50: 20.0, 100: 10.0}
 DEFAULT_DEPLOYMENTS = "processes:1,processes:5,one-process:1,one-process:5"
@@ -101,6 +104,14 @@ def run(robots: int, seconds: float, deployment: str, seed: int) -> dict[str, An
                  for a in agents}
     host_cpu_ms = sum(hosts_cpu.values()) / len(hosts_cpu) * per_tick
 
+    # The same total by thread kind (rant.net.threadcpu: Python main thread, Zenoh's pools,
+    # other threads), each process once; empty where there is no /proc.
+    once = ([kinds["world"][0]] if deployment.startswith("one-process")
+            else [kinds["world"][0], kinds["supervisor"][0],
+                  *{tuple(a.get("hosted_with") or [a["robot"]]): a for a in agents}.values()])
+    by_thread = {k: sum(r["resources"].get("loop_cpu_by_thread_s", {}).get(k, 0.0)
+                        for r in once) * per_tick for k in threadcpu.KINDS}
+
     def rss(kind: str) -> float:
         return max(r["resources"]["peak_rss_mib"] for r in kinds[kind])
 
@@ -114,7 +125,8 @@ def run(robots: int, seconds: float, deployment: str, seed: int) -> dict[str, An
                             # one-process: every role's file reports the one process
                             "all": cpu("world") if deployment.startswith("one-process")
                             else cpu("world") + cpu("supervisor")
-                            + sum(hosts_cpu.values()) * per_tick},
+                            + sum(hosts_cpu.values()) * per_tick,
+                            "by_thread": by_thread},
         "peak_rss_mib": {"world": rss("world"), "supervisor": rss("supervisor"),
                          "agent": rss("agent")},
         "split_ms": {"world_sense": timing["sense"], "world_step": timing["step"],
@@ -174,8 +186,8 @@ def main() -> None:
           f"{time.strftime('%Y-%m-%d')}, deployments {', '.join(deployments)}")
     print(f"{'N':>4} {'deployment':<13} {'RTF':>6} {'ms/tick':>8} | floor {'ms/tick':>7} "
           f"{'RTF':>6} {'overhead':>8} | floor ms world  minds referee mind/robot us | "
-          f"CPU ms/tick {'all':>7} | RSS MiB {'world':>5} {'agent':>5} | run ms: wait "
-          f"mind/agent mind/host | floor = run")
+          f"CPU ms/tick {'all':>7} main zenoh other | RSS MiB {'world':>5} {'agent':>5} | "
+          f"run ms: wait mind/agent mind/host | floor = run")
     for n in (int(x) for x in a.robots.split(",")):
         fl = floor(n, secs.get(n, 10.0), a.seed)
         fs = fl["split_ms"]
@@ -188,10 +200,12 @@ def main() -> None:
                 r["results"]["hotspots_found"], r["results"]["samples"])
             rows.append(r)
             c, m, s = r["cpu_ms_per_tick"], r["peak_rss_mib"], r["split_ms"]
+            bt = c["by_thread"]
             print(f"{n:>4} {dep:<13} {r['rtf']:>6.1f} {r['ms_per_tick']:>8.2f} | "
                   f"{'':5} {fl['ms_per_tick']:>7.3f} {fl['rtf']:>6.1f} {r['overhead']:>7.1f}x | "
                   f"{'':8} {fs['world']:>5.3f} {fs['minds']:>6.3f} {fs['referee']:>7.3f} "
-                  f"{fs['mind_per_robot_us']:>13.1f} | {'':11} {c['all']:>7.2f} | "
+                  f"{fs['mind_per_robot_us']:>13.1f} | {'':11} {c['all']:>7.2f} "
+                  f"{bt['main']:>4.2f} {bt['zenoh']:>5.2f} {bt['other']:>5.2f} | "
                   f"{'':7} {m['world']:>5.0f} {m['agent']:>5.0f} | {'':7}"
                   f"{s['barrier_wait']:>5.2f} {s['agent_mind_mean']:>10.3f} "
                   f"{s['agent_mind_per_host']:>9.3f} | {r['floor_same_results']!s:>11}",

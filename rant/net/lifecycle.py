@@ -13,6 +13,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from rant.core.config import Config
+from rant.net import threadcpu
 
 DEFAULT_RUN_ID = "default"
 
@@ -130,6 +131,7 @@ def left_stale(out: Path, born_wall: float, log: logging.Logger, who: str,
 
 
 _loop_cpu0: list[float] = []  # CPU seconds when this process's tick loop began, once
+_loop_threads0: list[dict[int, tuple[str, float]]] = []  # each thread's CPU then, once
 
 
 def process_cpu_s() -> float:
@@ -150,8 +152,17 @@ def begin_loop() -> None:
         gc.collect()
         gc.freeze()
         _loop_cpu0.append(process_cpu_s())
+        _loop_threads0.append(threadcpu.threads())
 
 
 def loop_cpu_s() -> float:
     """CPU seconds since :func:`begin_loop` (0 if the loop never began)."""
     return process_cpu_s() - _loop_cpu0[0] if _loop_cpu0 else 0.0
+
+
+def loop_cpu_by_thread_s() -> dict[str, float]:
+    """:func:`loop_cpu_s` by thread kind (:mod:`rant.net.threadcpu`: the Python main
+    thread, Zenoh's pools, other threads); {} if the loop never began or without /proc."""
+    if not _loop_threads0 or not _loop_threads0[0]:
+        return {}
+    return threadcpu.since(_loop_threads0[0])

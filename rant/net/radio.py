@@ -17,7 +17,7 @@ import zenoh
 
 from rant.core.files import write_json_atomic
 from rant.core.messages import encode
-from rant.net.lifecycle import loop_cpu_s, process_cpu_s
+from rant.net.lifecycle import loop_cpu_by_thread_s, loop_cpu_s, process_cpu_s
 
 _SHORT_KEYS: dict[str, bytes] = {}  # key -> its digest form (no ``rant/<run_id>/``)
 # A fresh 16-byte blake2b, copied for every fold: the same state as a new hash, without
@@ -115,10 +115,11 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def resource_usage() -> dict[str, float]:
-    """CPU seconds (in all, and since the tick loop began) and peak RSS (MiB) so far."""
+def resource_usage() -> dict[str, float | dict[str, float]]:
+    """CPU seconds (in all, since the tick loop began, and that by thread kind) and peak
+    RSS (MiB) so far."""
     return {"cpu_s": process_cpu_s(), "loop_cpu_s": loop_cpu_s(),
-            "peak_rss_mib": peak_rss_mib()}
+            "loop_cpu_by_thread_s": loop_cpu_by_thread_s(), "peak_rss_mib": peak_rss_mib()}
 
 
 def write_stats(path: Path, data: dict[str, object]) -> None:
