@@ -3,8 +3,9 @@
 Tick ``t`` of one robot: wait for SENSORS(t) from the world, then for exactly ``n_down``
 radio messages the supervisor sent it in ``t-1`` (counted, so nothing is acted on before
 it is all here); step the brain; offer its radio messages to the lossy radio; publish
-WHEEL_CMD(t) to world and supervisor (it carries n_up, the count of radio messages sent
-in t). Subscriptions are the robot's own keys only: never truth, never the field.
+WHEEL_CMD(t) to the world, which relays it to the supervisor (it carries n_up, the count
+of radio messages sent in t). Subscriptions are the robot's own keys only: never truth,
+never the field.
 
 One process normally hosts one robot (the paper's process-per-robot runtime). A host can
 also carry several robots over one session for sweeps (``run.agents_per_process``): each

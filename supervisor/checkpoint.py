@@ -30,7 +30,8 @@ JOURNAL = "supervisor_journal.bin"
 KIND = "rant-supervisor-checkpoint"
 VERSION = 1  # of the snapshot's layout; another version is refused
 
-KIND_TICK, KIND_CMD, KIND_UP, KIND_DONE = 1, 2, 3, 4
+# Kind 2 was a lone WHEEL_CMD; commands now come inside the world's TICK (KIND_TICK).
+KIND_TICK, KIND_UP, KIND_DONE = 1, 3, 4
 _HEAD = struct.Struct("<BIq")  # kind, payload length, tick (DONE) or -1
 _COUNTS = ("sent", "dropped", "invalid", "lost_in_transit")  # rant.net.radio.Counters ints
 _DIGEST_BYTES = 16  # Counters.digest, a blake2b-128 hash chain

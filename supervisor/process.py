@@ -1,11 +1,11 @@
 """The supervisor process: holds the field and the shared maps, answers the radio.
 
-Tick ``t``: learn the live set from TICK(t); wait for every live agent's WHEEL_CMD(t, n_up)
-and exactly ``n_up`` radio messages from each; handle them in canonical order (robot id,
-then sequence number) so the result never depends on arrival order; offer the replies to
-the lossy radio; publish SUPERVISOR_DONE(t) with how many went to each robot. The shell is
-a reactor (``handle``, ``advance``, ``idle``) so one thread can also step it beside the
-other roles (rant.launch.oneprocess).
+Tick ``t``: learn the live set and every live agent's WHEEL_CMD(t, n_up) from the world's
+TICK(t), which relays them once all are in; wait for exactly ``n_up`` radio messages from
+each; handle them in canonical order (robot id, then sequence number) so the result never
+depends on arrival order; offer the replies to the lossy radio; publish SUPERVISOR_DONE(t)
+with how many went to each robot. The shell is a reactor (``handle``, ``advance``,
+``idle``) so one thread can also step it beside the other roles (rant.launch.oneprocess).
 """
 
 from __future__ import annotations
@@ -37,7 +37,6 @@ from rant.net.roster import Roster
 from rant.net.transport import Deadline, Inbound, Node, make_config
 from supervisor import recovery
 from supervisor.checkpoint import (
-    KIND_CMD,
     KIND_DONE,
     KIND_TICK,
     KIND_UP,
@@ -59,7 +58,7 @@ from supervisor.timeline import MapTimeline
 
 log = logging.getLogger("rant.supervisor")
 HELLO, RUN, OVER = range(3)  # phases of the supervisor's reactor
-TOPICS = {"up": KIND_UP, "done": KIND_CMD, "tick": KIND_TICK}
+TOPICS = {"up": KIND_UP, "tick": KIND_TICK}
 
 
 class SupervisorProcess:
@@ -92,10 +91,11 @@ class SupervisorProcess:
         self.handshake = Handshake(cfg, node, k, self.env)
         self.pub_down = [node.publisher(k.radio_down(r)) for r in range(self.n)]
         self.pub_done = node.publisher(k.supervisor_done(), express=True)
-        for key, topic in ((k.tick(), "tick"), (k.resync(), "resync"), (k.cmd("*"), "done"),
-                           (k.host_cmd("*"), "hostdone"), (k.radio_up("*"), "up"),
+        # The agents' wheel commands, which end their ticks, come relayed in the world's
+        # TICK: one message a tick, not one per robot (rant.core.messages.TickCommands).
+        for key, topic in ((k.tick(), "tick"), (k.resync(), "resync"), (k.radio_up("*"), "up"),
                            (k.stop(), "stop")):
-            node.subscribe(key, topic)  # an agent's wheel command ends its tick
+            node.subscribe(key, topic)
         node.watch_alive(k.alive_any())
         node.subscribe(k.hello("world"), "hello")
         node.declare_alive(k.alive("supervisor"))
@@ -112,11 +112,6 @@ class SupervisorProcess:
         if item.topic in TOPICS:
             sender = self.keys.robot_of(item.key) if item.topic != "tick" else None
             self.inbox.accept(TOPICS[item.topic], item.payload, sender)
-        elif item.topic == "hostdone":
-            # Each item is validated as a WHEEL_CMD; which robots a host carries is the
-            # world's to check (hosting is off with --secure, where keys are per robot).
-            for payload in self.codec.unbundle(item.payload):
-                self.inbox.accept(KIND_CMD, payload, None)
         elif item.topic == "resync":
             self.answer_again(self.inbox.accept_resync(item.payload))
         elif item.topic == "hello" and isinstance(self.codec.decode(Hello, item.payload), Hello):

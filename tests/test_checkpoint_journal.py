@@ -11,7 +11,6 @@ from hypothesis import strategies as st
 
 from supervisor.checkpoint import (
     JOURNAL,
-    KIND_CMD,
     KIND_DONE,
     KIND_TICK,
     KIND_UP,
@@ -20,7 +19,7 @@ from supervisor.checkpoint import (
 )
 
 Rec = tuple[int, int, bytes]  # kind, tick, payload
-records = st.lists(st.tuples(st.sampled_from([KIND_TICK, KIND_CMD, KIND_UP, KIND_DONE]),
+records = st.lists(st.tuples(st.sampled_from([KIND_TICK, KIND_UP, KIND_DONE]),
                              st.integers(-1, 2**40), st.binary(max_size=64)), max_size=30)
 
 
@@ -64,7 +63,7 @@ def test_a_journal_cut_anywhere_recovers_every_whole_record_before_the_cut(
 def test_every_cut_inside_the_last_record_keeps_all_the_others(tmp_path: Path) -> None:
     """Cutting the last record at each of its bytes (header and payload) keeps the rest."""
     recs = [(KIND_TICK, -1, b"tick 5"), (KIND_UP, -1, b"sample"), (KIND_DONE, 5, b"\x00" * 8),
-            (KIND_CMD, -1, b"a wheel command of some length")]
+            (KIND_TICK, -1, b"a tick with its commands, of some length")]
     ends = _write(tmp_path, recs)
     raw = (tmp_path / JOURNAL).read_bytes()
     for cut in range(ends[-2], ends[-1]):

@@ -40,11 +40,12 @@ MESSAGES = st.one_of(
     st.builds(m.SupervisorDone, tick=tick,
               n_down=st.lists(count, min_size=ROBOTS, max_size=ROBOTS),
               stop=st.sampled_from(["", "all_hotspots"]), hotspots=count),
-    st.builds(m.TickStart, tick=tick, live=st.lists(robot, max_size=ROBOTS)),
+    st.builds(m.TickCommands, tick=tick, live=st.lists(robot, max_size=ROBOTS),
+              cmds=st.lists(st.binary(max_size=64), max_size=ROBOTS)),
 )
 
 ALL = (m.Sensors | m.WheelCmd | m.SampleRequest | m.Bullseye | m.Telemetry | m.SampleResponse
-       | m.Block | m.StopAll | m.SupervisorDone | m.TickStart)
+       | m.Block | m.StopAll | m.SupervisorDone | m.TickCommands)
 
 
 @given(MESSAGES)

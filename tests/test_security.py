@@ -373,7 +373,7 @@ def _attack(secure: Path | None, port: int, run_id: str, total: int
             for key, payload in [*forged, *((key, JUNK) for key in junk_keys)]:
                 forger.session.put(key, payload)
         # allowed garbage, counted exactly at the far end: proof the forger's links worked
-        forger.session.put(k.cmd(1), JUNK)  # world and supervisor both count it
+        forger.session.put(k.cmd(1), JUNK)  # the world counts it (it relays only valid ones)
         forger.session.put(k.radio_up(1), JUNK)  # the supervisor counts it
         count(spy, seen, {"own sensors": seen["own sensors"] + 20}, 30.0)
         count(obs, watched, {"truth": watched["truth"] + 20}, 30.0)
@@ -414,9 +414,9 @@ def test_secure_mission_survives_a_spying_and_forging_agent(plain_dir: Path,
     for r in (0, 1):
         agent = _proc(tmp_path, f"agent-{r}")
         assert agent["ticks_handled"] == total and agent["invalid"] == 0
-    # exactly the allowed junk arrived (cmd/1 at both, radio/up/1 at the supervisor)
+    # exactly the allowed junk arrived (cmd/1 at the world, radio/up/1 at the supervisor)
     assert _proc(tmp_path, "world")["invalid"] == 1
-    assert sup["invalid"] == 2
+    assert sup["invalid"] == 1
     assert forged_at < total - 100
 
 

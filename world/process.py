@@ -1,12 +1,13 @@
 """The world process: owns the simulation clock and drives the lockstep barrier.
 
-Tick ``t``: publish TICK(t, live) to the supervisor and one SENSORS(t) packet to each live
-agent (carrying how many radio messages the supervisor sent it in ``t-1``); wait for every
-live agent's WHEEL_CMD(t); apply, step, sense ``t+1`` while the supervisor works; wait for
-its SUPERVISOR_DONE(t); repeat. The tick only advances on messages, never on a guess; a
-robot whose liveliness token disappears is dropped from the barrier at once and its body
-stays as an obstacle. The shell is a reactor (``handle``, ``advance``, ``idle``) so one
-thread can also step it beside the other roles (rant.launch.oneprocess).
+Tick ``t``: publish one SENSORS(t) packet to each live agent (carrying how many radio
+messages the supervisor sent it in ``t-1``); wait for every live agent's WHEEL_CMD(t);
+relay them to the supervisor in TICK(t, live, cmds); apply, step, sense ``t+1`` while the
+supervisor works; wait for its SUPERVISOR_DONE(t); repeat. The tick only advances on
+messages, never on a guess; a robot whose liveliness token disappears is dropped from the
+barrier at once and its body stays as an obstacle. The shell is a reactor (``handle``,
+``advance``, ``idle``) so one thread can also step it beside the other roles
+(rant.launch.oneprocess).
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """One world tick's work: sense, publish, apply the commands, step, close the tick.
 
 The world process's shell (world.process) decides *when* (the barrier's messages); the
-ticker does *what*: TICK(t) and SENSORS(t) out, truth recorded, physics stepped with the
-tick's commands, SENSORS(t+1) sensed ahead while the supervisor works on ``t``, and the
-supervisor's done folded in (radio counts for the next packets, hotspots, stop reason).
+ticker does *what*: SENSORS(t) out, truth recorded, then, once every command is in, TICK(t)
+relaying them to the supervisor, physics stepped with them and SENSORS(t+1) sensed ahead
+while the supervisor works on ``t``, and the supervisor's done folded in (radio counts for
+the next packets, hotspots, stop reason).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from collections.abc import Sequence
 from rant.core.config import Config
 from rant.core.contract import SensorReading, Sim
 from rant.core.keys import Keys
-from rant.core.messages import SupervisorDone, TickStart
+from rant.core.messages import SupervisorDone, TickCommands
 from rant.net.barrier import Barrier
 from rant.net.radio import Counters, put
 from rant.net.transport import Node
@@ -52,11 +53,10 @@ class Ticker:
         return loop_started + self.tick * self.pace - time.monotonic()
 
     def start(self, live: list[int], host_of: dict[int, int]) -> Barrier:
-        """Publish TICK(t) and SENSORS(t) of the ``live`` robots; the tick's barrier."""
+        """Publish SENSORS(t) of the ``live`` robots; the tick's barrier."""
         t, c0 = self.tick, time.perf_counter()
         readings = self.readings if self.readings is not None else self.sim.sense(t)
         c1 = time.perf_counter()
-        put(self.pub_tick, self.keys.tick(), TickStart(tick=t, live=live), self.counters)
         poses = [self.sim.true_pose(r) for r in live]
         self.truth.record(t, live, poses)
         self.link.publish(t, live, readings, self.n_down, poses, host_of)
@@ -65,22 +65,28 @@ class Ticker:
         return Barrier(t, set(live))
 
     def step(self, barrier: Barrier) -> None:
-        """Apply the tick's commands and step; sense t+1 (sent only after done(t))."""
+        """Relay the tick's commands to the supervisor (TICK), apply them and step; sense
+        t+1 (sent only after done(t)). The relay goes first, so the referee works on ``t``
+        while the physics steps."""
         c3 = time.perf_counter()
+        live = sorted(barrier.expected or ())
+        put(self.pub_tick, self.keys.tick(), TickCommands(
+            tick=barrier.tick, live=live, cmds=[barrier.raw[r] for r in live]), self.counters)
+        c3b = time.perf_counter()
         for r, cmd in sorted(barrier.cmds.items()):
             self.sim.set_wheels(r, cmd.left, cmd.right)
         self.sim.step()
         c4 = time.perf_counter()
         self.readings = self.sim.sense(self.tick + 1)
-        self.marks += [c3, c4, time.perf_counter()]
+        self.marks += [c3, c3b, c4, time.perf_counter()]
 
     def end(self, done: SupervisorDone) -> str:
         """Fold in the supervisor's done(t) and move to t+1; the stop reason, if any."""
-        c0, c1, c2, c3, c4, c5 = self.marks
+        c0, c1, c2, c3, c3b, c4, c5 = self.marks
         c6 = time.perf_counter()
         self.n_down, self.hotspots = list(done.n_down), done.hotspots
-        self.timing.add(sense=(c1 - c0) + (c5 - c4), publish=c2 - c1,
-                        barrier=(c3 - c2) + (c6 - c5), step=c4 - c3)
+        self.timing.add(sense=(c1 - c0) + (c5 - c4), publish=(c2 - c1) + (c3b - c3),
+                        barrier=(c3 - c2) + (c6 - c5), step=c4 - c3b)
         self.tick += 1
         if done.stop:
             return done.stop

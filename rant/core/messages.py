@@ -67,11 +67,12 @@ class Sensors(_Msg, tag="SENSORS", frozen=True):
 
 
 class WheelCmd(_Msg, tag="WHEEL_CMD", frozen=True):
-    """Agent -> world and supervisor: wheel speeds (rad/s) for ``tick``; ends the agent's tick.
+    """Agent -> world: wheel speeds (rad/s) for ``tick``; ends the agent's tick.
 
     It doubles as the agent's "done" for the clock: ``n_up`` is how many radio messages the
-    agent published in ``tick``, so the supervisor waits for exactly that many. One message
-    instead of two halves the agent's per-tick clock traffic.
+    agent published in ``tick``, so the supervisor, which gets it relayed in the world's
+    TICK (:class:`TickCommands`), waits for exactly that many. One message instead of two
+    halves the agent's per-tick clock traffic.
     """
 
     tick: Tick
@@ -168,20 +169,27 @@ class OutputsAnswer(_Msg, tag="OUTPUTS_ANSWER", frozen=True):
 OutputsQuery = OutputsOffer | OutputsChunk
 
 
-class TickStart(_Msg, tag="TICK", frozen=True):
-    """World -> supervisor: tick ``tick`` has begun; ``live`` agents take part in it."""
+class TickCommands(_Msg, tag="TICK", frozen=True):
+    """World -> supervisor, once every live agent's command of ``tick`` is in: the tick's
+    ``live`` robots and their commands, each the WHEEL_CMD bytes as the agent sent them.
+
+    The world relays the agents' ends of tick (and so their ``n_up`` counts) as it relays
+    the supervisor's ``n_down`` in SENSORS: each agent sends one WHEEL_CMD, to the world
+    alone, and the supervisor gets one message a tick instead of one per robot and a TICK.
+    """
 
     tick: Tick
     live: Annotated[list[RobotId], Meta(max_length=100_000)]
+    cmds: Annotated[list[Annotated[bytes, Meta(max_length=4096)]], Meta(max_length=100_000)]
 
 
 class Resync(_Msg, tag="RESYNC", frozen=True):
     """World -> a restarted supervisor: tick ``tick`` with its live set and the agents'
     commands of it received so far (each the WHEEL_CMD bytes as the agent sent them).
 
-    The new supervisor may have subscribed after TICK(t) and some commands went out, so
-    the world, which holds them, repeats them on a key of its own: every key keeps one
-    writer. Idempotent at the supervisor (first of each kept).
+    The new supervisor may have subscribed after TICK(t) went out, or joined before every
+    command was in, so the world, which holds them, repeats them on a key of its own:
+    every key keeps one writer. Idempotent at the supervisor (first of each kept).
     """
 
     tick: Tick
@@ -375,7 +383,7 @@ class MapsSnapshot(_Msg, tag="MAPS", frozen=True):
 
 RadioUp = SampleRequest | Bullseye | Telemetry
 RadioDown = SampleResponse | Block | StopAll
-ClockMsg = Hello | Ready | TickStart | SupervisorDone | Stop | Progress
+ClockMsg = Hello | Ready | TickCommands | SupervisorDone | Stop | Progress
 
 _encoder = msgspec.msgpack.Encoder()
 
@@ -383,7 +391,7 @@ _encoder = msgspec.msgpack.Encoder()
 def _robot_only() -> frozenset[type]:
     """Message types whose run-level check is the robot id alone (:meth:`Codec._run_checks`
     has nothing else for them): decoded without its chain of isinstance tests."""
-    special = (MapsSnapshot, Ready, SupervisorDone, TickStart, Resync)
+    special = (MapsSnapshot, Ready, SupervisorDone, TickCommands, Resync)
     todo, out = list(_Msg.__subclasses__()), set()
     while todo:
         tp = todo.pop()
@@ -394,7 +402,7 @@ def _robot_only() -> frozenset[type]:
 
 
 _ROBOT_ONLY = _robot_only()
-_WITH_LIVE = (TickStart, Resync)  # messages naming the live robots; a tuple made once
+_WITH_LIVE = (TickCommands, Resync)  # messages naming the live robots; a tuple made once
 
 
 def encode(msg: _Msg) -> bytes:

@@ -57,18 +57,20 @@ def step_all(roles: Sequence[Reactor]) -> bool:
 
 def drive(world: WorldProcess, roles: Sequence[Reactor], idle_s: float,
           live: LiveStats | None = None) -> str:
-    """Step every role until the world's run is over; returns the stop reason.
+    """Step every role, in the order of ``roles``, until the world's run is over; returns
+    the stop reason.
 
     Within a tick every put is local and lands in its subscriber's channel at once, so the
     loop only sleeps (``idle_s``) while nothing can move: joining, or a remote peer.
     ``live`` (``clock.live_stats_s``) gets a look after every pass.
     """
+    once = list(dict.fromkeys(roles))  # a role may take two turns a pass, but one idle
     while world.phase != OVER:
         moved = step_all(roles)
-        for role in roles:
+        for role in once:
             role.idle(not moved)
         if not moved:
-            time.sleep(min(idle_s, *(role.wait_s() for role in roles)))
+            time.sleep(min(idle_s, *(role.wait_s() for role in once)))
         if live is not None:
             live.poll(time.monotonic())
     return world.stop_reason
@@ -99,11 +101,13 @@ def main(cfg: Config, listen: Sequence[str] = (), connect: Sequence[str] = ()) -
                 "world": world.node, "supervisor": sup.node,
                 **{f"agent-{g[0]}": h.node for g, h in zip(groups, hosts, strict=True)}},
                 lambda: world.ticker.tick)
-            # Agents before the supervisor: a tick then flows world (SENSORS) -> agents
-            # (commands, radio, DONE) -> supervisor (its DONE) -> world in one pass of
-            # step_all; world, supervisor, agents took two (the second found the agents'
-            # inboxes empty). Results are the same (tests/test_oneprocess.py).
-            reason = drive(world, [world, *hosts, sup], cfg.clock.one_process_idle_s, live)
+            # The order a tick flows in, so that it takes one pass of step_all: world
+            # (SENSORS) -> agents (commands, radio) -> world (TICK relaying the commands,
+            # physics) -> supervisor (its DONE) -> world. The world takes its turn twice;
+            # with one turn a tick took two passes (the second found inboxes empty). Results
+            # do not depend on the order (tests/test_oneprocess.py).
+            reason = drive(world, [world, *hosts, world, sup], cfg.clock.one_process_idle_s,
+                           live)
             world.announce_stop(reason)
         except (KeyboardInterrupt, StartupError, SupervisorLostError, WorldGoneError,
                 TimeoutError) as exc:

@@ -3,7 +3,8 @@
 Transport-free and clock-free, so tests drive it with scripted message sequences (death
 mid-tick, duplicates, late messages, resync). The world keeps one :class:`Barrier` for the
 tick it runs; the supervisor keeps one per tick it has heard of (:class:`Barriers`), since
-an agent's command and radio of tick ``t`` may reach it before the world's TICK(t).
+an agent's radio of tick ``t`` may reach it before the world's TICK(t), which relays the
+tick's commands.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ class Barrier:
     """The messages of tick ``tick`` from the robots it waits for.
 
     ``expected`` is None until the live set of the tick is known (the supervisor learns it
-    from TICK(t)); commands that come before that are kept and filtered then.
+    from TICK(t), with the commands).
     """
 
     tick: int

@@ -92,8 +92,7 @@ def world_grants(k: Keys, robots: int) -> dict[str, Flows]:
     out = {
         "supervisor": Flows(
             ingress={PUT: [k.supervisor_done(), k.ready("supervisor")],
-                     SUB: [k.tick(), k.resync(), k.stop(), k.hello("world"), k.cmd("*"),
-                           k.radio_up("*")],
+                     SUB: [k.tick(), k.resync(), k.stop(), k.hello("world"), k.radio_up("*")],
                      TOKEN: [k.alive("supervisor")], LSUB: [alive], LQUERY: [alive]},
             # A restarted supervisor gets the tick in progress on the world's own key.
             egress={PUT: [k.tick(), k.resync(), k.stop(), k.hello("world")],
@@ -128,18 +127,18 @@ def supervisor_grants(k: Keys, robots: int) -> dict[str, Flows]:
                      SUB: [k.cmd("*"), k.supervisor_done(), f"{k.root}/clock/ready/**"],
                      TOKEN: [k.alive("world")], LSUB: [alive], LQUERY: [alive]},
             egress={PUT: [k.supervisor_done(), k.ready("supervisor")],
-                    SUB: [k.tick(), k.resync(), k.cmd("*"), k.radio_up("*"), k.stop(),
-                          k.hello("world")],
+                    SUB: [k.tick(), k.resync(), k.radio_up("*"), k.stop(), k.hello("world")],
                     TOKEN: [k.alive("supervisor")], LSUB: [alive], LQUERY: [alive]}),
         "observer": _observer(),
     }
     for r in range(robots):
         watch = [k.alive("world"), k.alive("supervisor")]
         out[agent_role(r)] = Flows(
-            ingress={PUT: [k.cmd(r), k.radio_up(r)], SUB: _agent_subscriptions(k, r),
+            # An agent's wheel commands reach the supervisor relayed in the world's TICK.
+            ingress={PUT: [k.radio_up(r)], SUB: _agent_subscriptions(k, r),
                      TOKEN: [k.alive("agent", r)], LSUB: watch, LQUERY: watch},
             egress={PUT: [k.radio_down(r), k.env(), k.hello("supervisor")],
-                    SUB: [k.cmd("*"), k.radio_up("*")],
+                    SUB: [k.radio_up("*")],
                     TOKEN: [k.alive("supervisor")], LSUB: [alive], LQUERY: [alive]})
     return out
 

@@ -37,7 +37,7 @@ import numpy as np
 from agent.brain import Brain
 from rant.core.config import Config
 from rant.core.keys import Keys
-from rant.core.messages import Sensors, SupervisorDone, TickStart, WheelCmd
+from rant.core.messages import Sensors, SupervisorDone, TickCommands, WheelCmd
 from rant.core.rng import stream
 from rant.net.lifecycle import begin_loop, run_id
 from rant.net.radio import Counters, Radio, counted
@@ -154,12 +154,10 @@ class Floor:
         """One tick of the whole run."""
         t, live, keys, perf = self.tick, self.live, self.keys, time.perf_counter
         c0 = perf()
-        if self.digests:
-            counted(keys.tick(), TickStart(tick=t, live=live), self.world_counters)
         sensors = self._sensors(t)
         c1 = perf()
         up: list[Any] = []
-        cmds = []
+        cmds, relayed = [], []
         minds_s = 0.0
         for r, s in zip(live, sensors, strict=True):
             m0 = perf()
@@ -173,9 +171,12 @@ class Floor:
             cmd = WheelCmd(tick=t, robot=r, left=float(out.left), right=float(out.right),
                            n_up=n_up)
             if self.digests:
-                counted(keys.cmd(r), cmd, self.agent_counters[r])
+                relayed.append(counted(keys.cmd(r), cmd, self.agent_counters[r]))
             cmds.append(cmd)
         c2 = perf()
+        if self.digests:  # the world relays the commands, as sent, in its TICK
+            counted(keys.tick(), TickCommands(tick=t, live=live, cmds=relayed),
+                    self.world_counters)
         for cmd in cmds:  # already in robot order
             self.sim.set_wheels(cmd.robot, cmd.left, cmd.right)
         self.sim.step()
