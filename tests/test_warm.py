@@ -233,3 +233,24 @@ def test_a_server_that_cannot_start_says_why(tmp_path: Path,
     monkeypatch.setenv("PYTHONPATH", str(tmp_path))
     with pytest.raises(Exception, match=r"fork server exited 1 .*numba is broken here"):
         Server()
+
+
+def test_the_server_warms_up_what_every_run_would_redo() -> None:
+    """After ``warm_up`` the filter's compiled steps are decided, the version and commit
+    are cached and the heap is frozen, so a forked run inherits them instead of paying
+    for them again (in a child interpreter: freezing this one's heap would outlive the
+    test)."""
+    probe = (
+        "import gc\n"
+        "from rant.experiments.warm import PRELOAD, warm_up\n"
+        "import importlib\n"
+        "for m in PRELOAD: importlib.import_module(m)\n"
+        "from agent import pf\n"
+        "from rant import provenance\n"
+        "assert not pf._KERNEL and gc.get_freeze_count() == 0\n"
+        "warm_up()\n"
+        "print(len(pf._KERNEL), provenance.version.cache_info().currsize,\n"
+        "      provenance.git_commit.cache_info().currsize, gc.get_freeze_count() > 10000)\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         cwd=ROOT, timeout=120, check=True)
+    assert out.stdout.split() == ["1", "1", "1", "True"]

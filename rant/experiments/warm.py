@@ -19,6 +19,7 @@ it stops the worker's group first.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import select
 import signal
@@ -80,12 +81,33 @@ def _wait_worker(pid: int) -> int:
         os.close(pidfd)
 
 
+def warm_up() -> None:
+    """Do here, once, what every forked run would otherwise do again for itself.
+
+    Load and check the particle filter's compiled steps (numba's cache and the bit-for-bit
+    agreement test, about 0.1 s of CPU a run), read the package version and the commit
+    (package metadata and two git calls), and freeze the preloaded heap, so that a run's
+    first full collection (:func:`rant.net.lifecycle.begin_loop`) skips it and its pages
+    stay shared. Together about 0.15 s a run of the 0.4-0.6 s spent outside its tick loop
+    (docs/performance.md, "Sweeps").
+    """
+    from agent.pf import load_compiled_steps
+    from rant import provenance
+
+    load_compiled_steps()
+    provenance.version()
+    provenance.git_commit()  # the code this server runs is the checkout's as of now
+    gc.collect()
+    gc.freeze()
+
+
 def serve() -> int:
     """Preload, then fork a worker per ``JOB`` line until stdin closes."""
     import importlib
 
     for module in PRELOAD:
         importlib.import_module(module)
+    warm_up()
     forkspawn.enable()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the client's Ctrl-C is the client's
     out = sys.stdout
