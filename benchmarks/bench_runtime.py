@@ -100,15 +100,14 @@ def run(robots: int, seconds: float, deployment: str, seed: int) -> dict[str, An
 
     # Robots sharing a process each report that whole process's resources: count each
     # host once.
-    hosts_cpu = {tuple(a.get("hosted_with") or [a["robot"]]): a["resources"]["loop_cpu_s"]
-                 for a in agents}
+    hosts = {tuple(a.get("hosted_with") or [a["robot"]]): a for a in agents}
+    hosts_cpu = {h: a["resources"]["loop_cpu_s"] for h, a in hosts.items()}
     host_cpu_ms = sum(hosts_cpu.values()) / len(hosts_cpu) * per_tick
 
     # The same total by thread kind (rant.net.threadcpu: Python main thread, Zenoh's pools,
     # other threads), each process once; empty where there is no /proc.
     once = ([kinds["world"][0]] if deployment.startswith("one-process")
-            else [kinds["world"][0], kinds["supervisor"][0],
-                  *{tuple(a.get("hosted_with") or [a["robot"]]): a for a in agents}.values()])
+            else [kinds["world"][0], kinds["supervisor"][0], *hosts.values()])
     by_thread = {k: sum(r["resources"].get("loop_cpu_by_thread_s", {}).get(k, 0.0)
                         for r in once) * per_tick for k in threadcpu.KINDS}
 

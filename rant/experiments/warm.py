@@ -88,8 +88,8 @@ def warm_up() -> None:
     agreement test, about 0.1 s of CPU a run), read the package version and the commit
     (package metadata and two git calls), and freeze the preloaded heap, so that a run's
     first full collection (:func:`rant.net.lifecycle.begin_loop`) skips it and its pages
-    stay shared. Together about 0.15 s a run of the 0.4-0.6 s spent outside its tick loop
-    (docs/performance.md, "Sweeps").
+    stay shared. A forked run's CPU outside its tick loop fell from 0.43 to 0.24 s
+    (docs/performance.md, "The fork server warms up").
     """
     from agent.pf import load_compiled_steps
     from rant import provenance
